@@ -1,0 +1,184 @@
+"""Command line: ``dolfinx-pfem run | check | cases | keys``.
+
+Exit status: 0 success, 2 bad input (:class:`~dolfinx_pfem.errors.ConfigError`, nothing
+left behind), 1 a run that failed numerically (:class:`~dolfinx_pfem.errors.SimulationError`,
+what was written is kept), 130 interrupted.
+
+Only ``run`` imports the scenes (and so DOLFINx and mpi4py); ``check``, ``cases`` and
+``keys`` need nothing beyond the standard library and ``tomli_w``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from dolfinx_pfem import __version__
+from dolfinx_pfem.errors import ConfigError, SimulationError
+
+
+def _env_rank() -> int:
+    """This process's MPI rank, read from the launcher's environment (no mpi4py import)."""
+    for var in ("OMPI_COMM_WORLD_RANK", "PMI_RANK", "PMIX_RANK", "MV2_COMM_WORLD_RANK"):
+        if var in os.environ:
+            try:
+                return int(os.environ[var])
+            except ValueError:
+                pass
+    return 0
+
+
+def _add_set(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one case value (TOML literal, else a bare string); repeatable")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="dolfinx-pfem",
+        description="Particle Finite Element Method for dense granular flows (DOLFINx 0.5.2).")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("run", help="run a case", description="Run a case and write its results into DIR.")
+    p.add_argument("case", metavar="CASE", help="built-in case name (see `cases`) or path to a .toml file")
+    p.add_argument("--out", metavar="DIR", type=Path, default=None,
+                   help="output directory (default: results/<case name>)")
+    _add_set(p)
+
+    p = sub.add_parser("check", help="validate a case without running it")
+    p.add_argument("case", metavar="CASE", help="built-in case name or path to a .toml file")
+    _add_set(p)
+    p.add_argument("--print", dest="print_toml", action="store_true",
+                   help="print the resolved case (every default filled in)")
+
+    sub.add_parser("cases", help="list the built-in cases")
+    sub.add_parser("keys", help="print the case-file schema as a Markdown table")
+    return parser
+
+
+# --------------------------------------------------------------------------------------
+# Commands
+# --------------------------------------------------------------------------------------
+def cmd_cases(args: argparse.Namespace) -> int:
+    from dolfinx_pfem.config import builtin_cases, load_case
+
+    cases = builtin_cases()
+    if not cases:
+        print("no built-in cases")
+        return 0
+    width = max(len(n) for n in cases)
+    for name in cases:
+        try:
+            case = load_case(name)
+            scene, desc = case.scene, case.description
+        except ConfigError as exc:
+            scene, desc = "?", f"(invalid: {exc})"
+        print(f"{name:<{width}}  {scene:<6}  {desc}".rstrip())
+    return 0
+
+
+def cmd_keys(args: argparse.Namespace) -> int:
+    from dolfinx_pfem.config import schema_markdown
+
+    sys.stdout.write(schema_markdown())
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from dolfinx_pfem.config import case_to_toml, load_case
+
+    case = load_case(args.case, args.overrides)
+    print(f"{args.case}: ok ({case.scene}, {case.model})")
+    if args.print_toml:
+        sys.stdout.write(case_to_toml(case))
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from dolfinx_pfem.config import case_to_toml, load_case
+
+    case = load_case(args.case, args.overrides)  # all validation before anything is created
+    outdir = Path(args.out) if args.out is not None else Path("results") / case.name
+    if outdir.exists() and not outdir.is_dir():
+        raise ConfigError(f"--out {str(outdir)!r}: exists and is not a directory")
+
+    from mpi4py import MPI  # lazily: check/cases/keys must not need MPI or DOLFINx
+
+    from dolfinx_pfem import scenes
+
+    comm = MPI.COMM_WORLD
+    validate = getattr(scenes, "validate", None)
+    if validate is not None:
+        validate(case)
+
+    created = False
+    if comm.rank == 0:
+        created = not outdir.exists()
+        try:
+            outdir.mkdir(parents=True, exist_ok=True)
+            tmp = outdir / ".case.toml.tmp"
+            tmp.write_text(case_to_toml(case), encoding="utf-8")
+            tmp.replace(outdir / "case.toml")
+            error = None
+        except OSError as exc:
+            if created:
+                shutil.rmtree(outdir, ignore_errors=True)
+            error = f"--out {str(outdir)!r}: cannot write ({exc.strerror or exc})"
+    else:
+        error = None
+    error = comm.bcast(error, root=0)
+    if error is not None:
+        raise ConfigError(error)
+    comm.Barrier()
+
+    try:
+        summary = scenes.run(case, outdir)
+    except ConfigError:
+        # Bad input discovered by the scene: the results would be meaningless; leave nothing behind.
+        if comm.rank == 0 and created:
+            shutil.rmtree(outdir, ignore_errors=True)
+        raise
+    comm.Barrier()
+    if comm.rank == 0:
+        print(f"results: {outdir}/")
+        if isinstance(summary, dict) and summary.get("figures"):
+            print(f"figures: {summary['figures']}")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "check": cmd_check, "cases": cmd_cases, "keys": cmd_keys}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``dolfinx-pfem`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except ConfigError as exc:
+        # Every rank validates the same input: under mpirun, say it once.
+        if _env_rank() == 0:
+            print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except SimulationError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        if _env_rank() == 0:
+            print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # e.g. `dolfinx-pfem keys | head`
+        try:
+            sys.stdout.close()
+        except OSError:
+            pass
+        return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,295 @@
+"""Initial PFEM meshes built with gmsh and returned as :class:`~.particles.ParticleMesh`.
+
+Every builder:
+
+- meshes a straight-sided polygon with linear triangles only (no quads, no second order),
+  using gmsh's geo kernel and the Frontal-Delaunay algorithm with fixed options and one thread,
+  so the same call gives the same mesh;
+- controls the size with one background field: ``Threshold`` on a ``Distance`` field, i.e. the
+  size is ``fine_size`` within ``fine_distance`` of the given points/segments, grows linearly to
+  ``size`` over a further ``transition``, and is ``size`` beyond; without a fine size it is a
+  constant ``size``;
+- runs gmsh on rank 0 of ``comm`` only (default ``MPI.COMM_WORLD``); the other ranks get
+  :meth:`ParticleMesh.empty`.  gmsh is initialised and finalised inside the call;
+- snaps nodes gmsh put on a polygon side exactly onto that side, orients triangles
+  counter-clockwise, drops nodes no triangle uses, and labels every boundary edge with the marker
+  of its polygon side.
+
+Markers (shared by all builders): :data:`AXIS` = 1 (``r = 0`` / left side), :data:`WALL` = 2
+(right wall), :data:`BOTTOM` = :data:`FLOOR` = 3 (bottom outside an outlet), :data:`OUTLET` = 4,
+:data:`FREE_SURFACE` = 5.
+"""
+
+from __future__ import annotations
+
+import signal
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from .particles import ParticleMesh, boundary_edges_of, signed_areas
+
+__all__ = ["AXIS", "WALL", "BOTTOM", "FLOOR", "OUTLET", "FREE_SURFACE",
+           "rectangle", "silo_fill", "column", "polygon"]
+
+AXIS = 1
+WALL = 2
+BOTTOM = 3
+FLOOR = BOTTOM
+OUTLET = 4
+FREE_SURFACE = 5
+
+
+def _rank(comm) -> int:
+    if comm is None:
+        from mpi4py import MPI
+        comm = MPI.COMM_WORLD
+    return comm.rank
+
+
+def _import_gmsh():
+    # gmsh.py resets SIGINT to SIG_DFL at import (and restores it only in finalize): keep Python's
+    # KeyboardInterrupt handling intact for callers that import us but never mesh.
+    old = signal.getsignal(signal.SIGINT)
+    import gmsh
+    if old is not None:
+        signal.signal(signal.SIGINT, old)
+    return gmsh
+
+
+def _set_options(gmsh) -> None:
+    opts = {
+        "General.Terminal": 0,
+        "General.Verbosity": 0,
+        "General.NumThreads": 1,
+        "Mesh.MaxNumThreads1D": 1,
+        "Mesh.MaxNumThreads2D": 1,
+        "Mesh.Algorithm": 6,                    # Frontal-Delaunay
+        "Mesh.ElementOrder": 1,
+        "Mesh.RecombineAll": 0,
+        "Mesh.SecondOrderLinear": 0,
+        "Mesh.MeshSizeExtendFromBoundary": 0,   # the background field alone sets the size
+        "Mesh.MeshSizeFromPoints": 0,
+        "Mesh.MeshSizeFromCurvature": 0,
+        "Mesh.RandomSeed": 1,
+        "Mesh.Smoothing": 1,
+    }
+    for k, v in opts.items():
+        try:
+            gmsh.option.setNumber(k, v)
+        except Exception:  # pragma: no cover - option missing in this gmsh version
+            pass
+
+
+def _as_features(fine_near) -> tuple[list[tuple[float, float]], list[tuple[tuple[float, float], tuple[float, float]]]]:
+    """Split ``fine_near`` into points ``(x, y)`` and segments ``((x0, y0), (x1, y1))``."""
+    pts, segs = [], []
+    for item in fine_near or ():
+        a = np.asarray(item, dtype=np.float64)
+        if a.shape == (2,):
+            pts.append((float(a[0]), float(a[1])))
+        elif a.shape == (2, 2):
+            segs.append(((float(a[0, 0]), float(a[0, 1])), (float(a[1, 0]), float(a[1, 1]))))
+        else:
+            raise ValueError(f"fine_near entries are points (x, y) or segments ((x0, y0), (x1, y1)), got {item!r}")
+    return pts, segs
+
+
+def polygon(vertices: Sequence[Sequence[float]], markers: Sequence[int], size: float, *,
+            fine_size: float | None = None, fine_near: Iterable | None = None,
+            fine_distance: float = 0.0, transition: float | None = None,
+            comm=None, name: str = "polygon") -> ParticleMesh:
+    """Mesh the counter-clockwise polygon ``vertices`` (side ``i`` joins vertex ``i`` to ``i+1``
+    and carries ``markers[i]``); the general builder behind :func:`rectangle`, :func:`silo_fill`
+    and :func:`column`.
+
+    ``fine_near`` lists points ``(x, y)`` and/or segments ``((x0, y0), (x1, y1))``: the size is
+    ``fine_size`` within ``fine_distance`` of them and grows linearly to ``size`` over
+    ``transition`` (default ``10 * fine_size``).  Every vertex becomes a mesh node.
+    """
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 2)
+    mk = np.asarray(markers, dtype=np.int32).reshape(-1)
+    if v.shape[0] < 3 or mk.shape[0] != v.shape[0]:
+        raise ValueError("need >= 3 vertices and one marker per side")
+    if not size > 0:
+        raise ValueError(f"size must be positive, got {size}")
+    closed = np.vstack([v, v[:1]])
+    if 0.5 * np.sum(closed[:-1, 0] * closed[1:, 1] - closed[1:, 0] * closed[:-1, 1]) <= 0:
+        raise ValueError("polygon vertices must run counter-clockwise")
+    if _rank(comm) != 0:
+        return ParticleMesh.empty()
+    pts_f, segs_f = _as_features(fine_near)
+    if fine_size is not None and not (0 < fine_size <= size):
+        raise ValueError(f"fine_size must be in (0, size], got {fine_size}")
+    if fine_size is not None and transition is None:
+        transition = 10.0 * fine_size
+
+    gmsh = _import_gmsh()
+    gmsh.initialize([], readConfigFiles=False)
+    try:
+        _set_options(gmsh)
+        gmsh.model.add(name)
+        geo = gmsh.model.geo
+        ptags = [geo.addPoint(x, y, 0.0, size) for x, y in v]
+        n = len(ptags)
+        ctags = [geo.addLine(ptags[i], ptags[(i + 1) % n]) for i in range(n)]
+        loop = geo.addCurveLoop(ctags)
+        surf = geo.addPlaneSurface([loop])
+
+        # features for the Distance field: reuse polygon vertices/sides that coincide
+        def point_tag(x, y):
+            hit = np.nonzero((v[:, 0] == x) & (v[:, 1] == y))[0]
+            return ptags[int(hit[0])] if hit.size else geo.addPoint(x, y, 0.0, size)
+
+        fpts = [point_tag(x, y) for x, y in pts_f]
+        fcurves = []
+        for (a, b) in segs_f:
+            ta, tb = point_tag(*a), point_tag(*b)
+            same = [ctags[i] for i in range(n)
+                    if {ptags[i], ptags[(i + 1) % n]} == {ta, tb}]
+            fcurves.append(same[0] if same else geo.addLine(ta, tb))
+        geo.synchronize()
+        for m in np.unique(mk):
+            gmsh.model.addPhysicalGroup(1, [ctags[i] for i in range(n) if mk[i] == m], int(m))
+        gmsh.model.addPhysicalGroup(2, [surf], 1)
+
+        field = gmsh.model.mesh.field
+        if fine_size is not None and (fpts or fcurves):
+            dist = field.add("Distance")
+            if fpts:
+                field.setNumbers(dist, "PointsList", fpts)
+            if fcurves:
+                field.setNumbers(dist, "CurvesList", fcurves)
+                field.setNumber(dist, "NumPointsPerCurve", 200)
+            thr = field.add("Threshold")
+            field.setNumber(thr, "InField", dist)
+            field.setNumber(thr, "SizeMin", float(fine_size))
+            field.setNumber(thr, "SizeMax", float(size))
+            field.setNumber(thr, "DistMin", float(fine_distance))
+            field.setNumber(thr, "DistMax", float(fine_distance + transition))
+            bg = thr
+        else:
+            bg = field.add("MathEval")
+            field.setString(bg, "F", repr(float(size)))
+        field.setAsBackgroundMesh(bg)
+
+        gmsh.model.mesh.generate(2)
+
+        tags, coords, _ = gmsh.model.mesh.getNodes()
+        tags = np.asarray(tags, dtype=np.int64)
+        xy = np.asarray(coords, dtype=np.float64).reshape(-1, 3)[:, :2].copy()
+        lookup = np.full(tags.max() + 1, -1, dtype=np.int64)
+        lookup[tags] = np.arange(tags.size)
+
+        # snap nodes that lie on a side exactly onto it (gmsh's parametric nodes may be off by ulps)
+        for i in range(n):
+            ntags, _, _ = gmsh.model.mesh.getNodes(1, ctags[i], includeBoundary=True)
+            rows = lookup[np.asarray(ntags, dtype=np.int64)]
+            p0, p1 = v[i], v[(i + 1) % n]
+            d = p1 - p0
+            t = np.clip(((xy[rows] - p0) @ d) / (d @ d), 0.0, 1.0)
+            xy[rows] = p0 + t[:, None] * d
+            xy[rows[t == 0.0]] = p0
+            xy[rows[t == 1.0]] = p1
+        for i in range(n):                       # vertices exactly
+            ntags, _, _ = gmsh.model.mesh.getNodes(0, ptags[i])
+            xy[lookup[np.asarray(ntags, dtype=np.int64)]] = v[i]
+
+        etypes, _, enodes = gmsh.model.mesh.getElements(2, surf)
+        if list(etypes) != [2]:
+            raise RuntimeError(f"gmsh produced element types {list(etypes)}, expected only 3-node triangles")
+        tri = lookup[np.asarray(enodes[0], dtype=np.int64)].reshape(-1, 3)
+
+        side_of = {}
+        for i in range(n):
+            et, _, en = gmsh.model.mesh.getElements(1, ctags[i])
+            for typ, nodes in zip(et, en):
+                if typ != 1:
+                    raise RuntimeError(f"unexpected 1-D element type {typ}")
+                e = np.sort(lookup[np.asarray(nodes, dtype=np.int64)].reshape(-1, 2), axis=1)
+                for a, b in e:
+                    side_of[(int(a), int(b))] = int(mk[i])
+    finally:
+        gmsh.finalize()
+
+    # keep the nodes the triangles use, in gmsh order
+    used = np.unique(tri)
+    renum = np.full(xy.shape[0], -1, dtype=np.int64)
+    renum[used] = np.arange(used.size)
+    points = xy[used]
+    tri = renum[tri]
+    neg = signed_areas(points, tri) < 0
+    tri[neg] = tri[neg][:, [0, 2, 1]]
+    edges = boundary_edges_of(tri)
+    inv = {}
+    for (a, b), m in side_of.items():
+        if renum[a] >= 0 and renum[b] >= 0:
+            ra, rb = int(renum[a]), int(renum[b])
+            inv[(min(ra, rb), max(ra, rb))] = m
+    try:
+        marks = np.array([inv[(min(a, b), max(a, b))] for a, b in edges], dtype=np.int32)
+    except KeyError as exc:  # pragma: no cover - would mean a non-conforming gmsh mesh
+        raise RuntimeError(f"boundary edge {exc} is on no polygon side") from None
+    return ParticleMesh(points=points, triangles=tri, boundary_edges=edges,
+                        boundary_markers=marks, particle_id=np.arange(points.shape[0], dtype=np.int64))
+
+
+def rectangle(width: float, height: float, size: float, *, fine_size: float | None = None,
+              fine_near: Iterable | None = None, origin: Sequence[float] = (0.0, 0.0),
+              fine_distance: float = 0.0, transition: float | None = None, comm=None) -> ParticleMesh:
+    """The rectangle ``[x0, x0 + width] × [y0, y0 + height]``, size ``size``, ``fine_size`` near
+    the points (or segments) in ``fine_near``.
+
+    Markers: left :data:`AXIS`, right :data:`WALL`, bottom :data:`BOTTOM`, top :data:`FREE_SURFACE`.
+    """
+    x0, y0 = float(origin[0]), float(origin[1])
+    x1, y1 = x0 + float(width), y0 + float(height)
+    return polygon([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], [BOTTOM, WALL, FREE_SURFACE, AXIS], size,
+                   fine_size=fine_size, fine_near=fine_near, fine_distance=fine_distance,
+                   transition=transition, comm=comm, name="rectangle")
+
+
+#: default grading of :func:`silo_fill`, in multiples of the outlet radius: the size is
+#: ``fine_size`` within ``SILO_FINE_DISTANCE * outlet_radius`` of the outlet and grows linearly to
+#: ``size`` over a further ``SILO_TRANSITION * outlet_radius``.  Chosen so the paper's silo
+#: (R 2.1, H 6.4, r_o 0.24, size 0.1, fine 0.025; ~6,250 nodes in DESIGN §6) gives 6,292 nodes:
+#: a fully fine zone of radius 1.44 around the outlet, coarse from 2.52 on.  (The bulk alone at
+#: size 0.1 is only ~1,630 nodes, so a ~10 × fine_size grading gives ~2,500 nodes.)
+SILO_FINE_DISTANCE = 6.0
+SILO_TRANSITION = 4.5
+
+
+def silo_fill(radius: float, fill_height: float, outlet_radius: float, size: float, fine_size: float, *,
+              fine_distance: float | None = None, transition: float | None = None, comm=None) -> ParticleMesh:
+    """The granular fill of a flat-bottomed silo in the ``(r, z)`` half-plane.
+
+    The domain is ``[0, radius] × [0, fill_height]``; the outlet is ``0 ≤ r ≤ outlet_radius`` at
+    ``z = 0`` and a node sits exactly at ``(outlet_radius, 0)``.  The size is ``fine_size`` within
+    ``fine_distance`` of the outlet (the edge point and the outlet segment) and grows linearly to
+    ``size`` over ``transition``; defaults ``SILO_FINE_DISTANCE * outlet_radius`` and
+    ``SILO_TRANSITION * outlet_radius``.
+
+    Markers: :data:`AXIS` (r = 0), :data:`WALL` (r = radius), :data:`BOTTOM`
+    (outlet_radius ≤ r ≤ radius), :data:`OUTLET` (0 ≤ r ≤ outlet_radius), :data:`FREE_SURFACE` (top).
+    """
+    R, H, ro = float(radius), float(fill_height), float(outlet_radius)
+    if not (0.0 < ro < R and H > 0.0):
+        raise ValueError(f"need 0 < outlet_radius < radius and fill_height > 0, got {R=}, {H=}, {ro=}")
+    if fine_distance is None:
+        fine_distance = SILO_FINE_DISTANCE * ro
+    if transition is None:
+        transition = SILO_TRANSITION * ro
+    return polygon([(0.0, 0.0), (ro, 0.0), (R, 0.0), (R, H), (0.0, H)],
+                   [OUTLET, BOTTOM, WALL, FREE_SURFACE, AXIS], size,
+                   fine_size=fine_size, fine_near=[(ro, 0.0), ((0.0, 0.0), (ro, 0.0))],
+                   fine_distance=fine_distance, transition=transition, comm=comm, name="silo_fill")
+
+
+def column(width: float, height: float, size: float, *, comm=None) -> ParticleMesh:
+    """A granular column ``[0, width] × [0, height]`` against a wall (or the axis) at ``x = 0``.
+
+    Markers: :data:`AXIS` left, :data:`FLOOR` bottom, :data:`FREE_SURFACE` top and right side.
+    """
+    W, H = float(width), float(height)
+    return polygon([(0.0, 0.0), (W, 0.0), (W, H), (0.0, H)], [FLOOR, FREE_SURFACE, FREE_SURFACE, AXIS], size,
+                   comm=comm, name="column")

@@ -1,0 +1,127 @@
+"""PNG figures of a run (matplotlib, Agg backend). Collective: data is gathered to rank 0, which draws.
+
+Pressures are drawn positive in compression (kPa); heights in m.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.tri import Triangulation  # noqa: E402
+
+
+def gather_soup(step, nodal_values=None, cell_values=None):
+    """Owned triangles of every rank as a triangle soup on rank 0.
+
+    Returns (vertices (3m, 2), nodal values (3m,) or None, cell values (m,) or None) on rank 0,
+    None elsewhere.
+    """
+    owned = slice(0, step.num_owned_cells)
+    vertices = step.cell_coordinates()[owned].reshape(-1, 2)
+    nodal = None if nodal_values is None else nodal_values[step.cell_nodes[owned]].reshape(-1)
+    cells = None if cell_values is None else cell_values[owned]
+    parts = step.comm.gather((vertices, nodal, cells), root=0)
+    if step.comm.rank != 0:
+        return None
+    join = (lambda k: None if parts[0][k] is None else np.concatenate([p[k] for p in parts]))
+    return join(0), join(1), join(2)
+
+
+def _mirrored_triangulation(vertices, mirror: bool):
+    tris = np.arange(vertices.shape[0]).reshape(-1, 3)
+    if not mirror:
+        return Triangulation(vertices[:, 0], vertices[:, 1], tris), 1
+    both = np.concatenate([vertices, vertices * [-1.0, 1.0]])
+    return Triangulation(both[:, 0], both[:, 1], np.concatenate([tris, tris + vertices.shape[0]])), 2
+
+
+def silo_confinement(outdir: Path, case, step, history, profiles, summary) -> list[str]:
+    """Figures of the confinement stage; returns the written file names (on every rank)."""
+    axisymmetric = case.model == "axisymmetric"
+    pressure = gather_soup(step, nodal_values=-step.nodal_pressure())
+    alpha = gather_soup(step, cell_values=step.plastic_factor.x.array)
+    names = []
+    if step.comm.rank == 0:
+        names.append(_field_figure(outdir / "pressure_field.png", pressure[0], pressure[1] / 1e3, axisymmetric,
+                                   "compressive pressure −p [kPa]", "viridis", case))
+        names.append(_field_figure(outdir / "plastic_factor.png", alpha[0], alpha[2], axisymmetric,
+                                   "plastic factor α (1 elastic, 0 fully plastic)", "magma", case, cellwise=True))
+        names.append(_wall_pressure_figure(outdir / "wall_pressure.png", case, profiles, summary))
+        names.append(_settling_figure(outdir / "settling.png", history))
+    return step.comm.bcast(names, root=0)
+
+
+def _field_figure(path, vertices, values, mirror, label, cmap, case, cellwise=False):
+    tri, copies = _mirrored_triangulation(vertices, mirror)
+    fig, ax = plt.subplots(figsize=(5.5, 6.5))
+    if cellwise:
+        shade = ax.tripcolor(tri, facecolors=np.tile(values, copies), cmap=cmap, vmin=0.0, vmax=1.0)
+    else:
+        shade = ax.tripcolor(tri, np.tile(values, copies), shading="gouraud", cmap=cmap)
+    fig.colorbar(shade, ax=ax, label=label)
+    radius = 0.5 * case.silo.diameter
+    outlet = 0.5 * case.silo.outlet_diameter
+    left = -radius if mirror else 0.0
+    ax.plot([left, left], [0, 1.15 * case.silo.fill_height], "k-", lw=2)
+    ax.plot([radius, radius], [0, 1.15 * case.silo.fill_height], "k-", lw=2)
+    ax.plot([left, -outlet if mirror else 0.0], [0, 0], "k-", lw=3)
+    ax.plot([outlet, radius], [0, 0], "k-", lw=3)
+    ax.plot([-outlet if mirror else 0.0, outlet], [0, 0], "k:", lw=2, label="closed gate")
+    ax.set_aspect("equal")
+    ax.set_xlabel("r [m]" if mirror else "x [m]")
+    ax.set_ylabel("z [m]")
+    ax.set_title(f"{case.name}: end of confinement")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path.name
+
+
+def _wall_pressure_figure(path, case, profiles, summary):
+    rho_g = case.material.density * case.gravity
+    height = summary["settled_height_m"]
+    K = summary["lateral_pressure_ratio"]
+    fig, ax = plt.subplots(figsize=(5.5, 6))
+    t, z, wall, material = profiles[-1]
+    depth = np.clip(height - z, 0.0, None)
+    ax.plot(wall / 1e3, z, "b.-", label="wall pressure (support reaction)")
+    ax.plot(material / 1e3, z, "g--", label="material pressure −p at the wall")
+    ax.plot(K * rho_g * depth / 1e3, z, "k-", lw=1, label=f"Janssen, μ_wall = 0: K ρ g (H − z), K = {K:.3f}")
+    ax.plot(rho_g * depth / 1e3, z, "k:", lw=1, label="vertical stress ρ g (H − z)")
+    ax.set_xlabel("pressure [kPa] (compression positive)")
+    ax.set_ylabel("height z [m]")
+    ax.set_title(f"{case.name}: wall pressure at t = {t:.3g} s (confinement)")
+    ax.set_ylim(0, 1.05 * height)
+    ax.set_xlim(left=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path.name
+
+
+def _settling_figure(path, history):
+    t = np.array([row["time_s"] for row in history])
+    energy = np.array([row["kinetic_energy_j"] for row in history])
+    load = np.array([row["bottom_force_n"] / row["weight_n"] for row in history])
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(6, 5.5), sharex=True)
+    ax1.semilogy(t, np.maximum(energy, 1e-30), "r.-")
+    ax1.set_ylabel("kinetic energy [J]")
+    ax1.grid(alpha=0.3)
+    ax2.plot(t, load, "b.-")
+    ax2.axhline(1.0, color="k", lw=0.8)
+    ax2.set_ylabel("bottom reaction / weight")
+    ax2.set_xlabel("time [s]")
+    ax2.grid(alpha=0.3)
+    fig.suptitle("settling under gravity behind the closed gate")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path.name

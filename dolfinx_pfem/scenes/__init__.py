@@ -1,0 +1,32 @@
+"""Scene drivers: each module exposes `validate(case)` and `run(case, outdir) -> summary dict`.
+
+The CLI and the tests call the same two functions, so a test on a tiny case exercises exactly
+what a user runs (the scikit-fem pattern).
+"""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+
+from dolfinx_pfem.errors import ConfigError
+
+#: scene name -> driver module; scenes named in the case schema but absent here are not built yet.
+DRIVERS = {"silo": "dolfinx_pfem.scenes.silo"}
+
+
+def _driver(case):
+    if case.scene not in DRIVERS:
+        raise ConfigError(f"[case] scene = {case.scene!r}: this scene is not available yet "
+                          f"(available: {', '.join(sorted(DRIVERS))})")
+    return importlib.import_module(DRIVERS[case.scene])
+
+
+def validate(case) -> None:
+    """Raise ConfigError for values the scene cannot honour (before any output is written)."""
+    _driver(case).validate(case)
+
+
+def run(case, outdir: Path) -> dict:
+    """Run the case's scene into `outdir`; returns its summary."""
+    return _driver(case).run(case, Path(outdir))

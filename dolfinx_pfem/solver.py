@@ -1,0 +1,410 @@
+"""One updated-Lagrangian time step of the stabilised P1-P1 mixed u-p problem, and the time loop.
+
+A `MixedStep` owns everything that lives as long as one mesh: the mixed space, the state
+(velocity, pressure, cellwise deviatoric stress and plastic history), the compiled forms, the
+matrix with its sparsity, and the KSP. Between remeshes the topology is fixed: the nodes are
+moved in place in ``mesh.geometry.x`` and the same forms, matrix and factorisation structure are
+reused (PETSc reuses the symbolic LU analysis while the nonzero pattern is unchanged).
+
+A step is `solve(dt)` (assemble with the Impl-Ex factors, one linear solve, checks) followed by
+`commit()` (constitutive update at the cells, new velocity and pressure, nodes moved). A step
+that fails its checks changes no state, so the time loop can retry it with a smaller Δt.
+
+Sign conventions: tension positive, p = tr σ / 3 negative in compression; gravity along −y.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import ufl
+from dolfinx import fem
+from dolfinx.fem import petsc as fem_petsc
+
+from dolfinx_pfem import material as mat
+from dolfinx_pfem.errors import SimulationError
+from dolfinx_pfem.forms.kinematics import Kinematics
+from dolfinx_pfem.forms.mixed_up import StepCoefficients, step_residual
+
+from mpi4py import MPI
+from petsc4py import PETSc
+
+DEFAULT_PETSC_OPTIONS = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+
+
+@dataclass(frozen=True)
+class DirichletCondition:
+    """A fixed displacement component on tagged boundary facets (slip walls, symmetry axis, closed gate).
+
+    Attributes:
+        marker: facet tag value.
+        component: 0 for x (r), 1 for y (z).
+    """
+
+    marker: int
+    component: int
+
+
+@dataclass
+class StepTimings:
+    """Wall-clock seconds spent in each phase, accumulated over steps."""
+
+    assemble: float = 0.0
+    solve: float = 0.0
+    material: float = 0.0
+    other: float = 0.0
+    steps: int = 0
+
+    def as_dict(self) -> dict:
+        return {"assemble_s": self.assemble, "solve_s": self.solve, "material_s": self.material,
+                "other_s": self.other, "steps": self.steps}
+
+
+@dataclass
+class StepCheck:
+    """Outcome of `MixedStep.solve`: ok, or the reason the step must be retried."""
+
+    ok: bool
+    reason: str = ""
+
+
+class MixedStep:
+    """Spaces, state, forms and linear solver of one mesh.
+
+    Args:
+        msh: DOLFINx mesh of the material's current configuration Ω_n.
+        facet_tags: boundary facet tags used by the Dirichlet conditions.
+        model: ``"plane_strain"`` or ``"axisymmetric"``.
+        material: the constitutive model (shear and bulk moduli, friction, cohesion, τ_R).
+        density: ρ, kg/m³.
+        gravity: g, m/s², acting along −y.
+        dirichlet: fixed displacement components.
+        petsc_options: options of the linear solver (MUMPS LU by default).
+        stabilised: PPP stabilisation on (the unstabilised pair exists only to show its failure).
+    """
+
+    def __init__(self, msh, facet_tags, model: str, material: mat.DruckerPrager, density: float, gravity: float,
+                 dirichlet: list[DirichletCondition], petsc_options: dict | None = None, stabilised: bool = True):
+        self.msh = msh
+        self.comm = msh.comm
+        self.material = material
+        self.kinematics = Kinematics(msh, model)
+        self.timings = StepTimings()
+        cell = msh.ufl_cell()
+        self.W = fem.FunctionSpace(msh, ufl.MixedElement([ufl.VectorElement("Lagrange", cell, 1),
+                                                           ufl.FiniteElement("Lagrange", cell, 1)]))
+        self.S4 = fem.VectorFunctionSpace(msh, ("DG", 0), dim=4)
+        self.S = fem.FunctionSpace(msh, ("DG", 0))
+        cells = msh.topology.index_map(2)
+        self.num_cells = cells.size_local + cells.num_ghosts
+        self.num_owned_cells = cells.size_local
+        for space, bs in ((self.S4, 4), (self.S, 1)):
+            if not np.array_equal(space.dofmap.list.array, np.arange(self.num_cells, dtype=np.int32)):
+                raise RuntimeError("DG0 dofmap is not the identity; cell state indexing would be wrong")
+            assert space.dofmap.bs == bs
+
+        # Cell -> dofs of the mixed space (indices into the solution array) and cell -> geometry nodes.
+        self.cell_ux = self.W.sub(0).sub(0).dofmap.list.array.reshape(-1, 3)
+        self.cell_uy = self.W.sub(0).sub(1).dofmap.list.array.reshape(-1, 3)
+        self.cell_p = self.W.sub(1).dofmap.list.array.reshape(-1, 3)
+        self.cell_nodes = msh.geometry.dofmap.array.reshape(-1, 3)
+        self.node_ux = np.empty(msh.geometry.x.shape[0], dtype=np.int32)
+        self.node_uy = np.empty_like(self.node_ux)
+        self.node_p = np.empty_like(self.node_ux)
+        self.node_ux[self.cell_nodes] = self.cell_ux
+        self.node_uy[self.cell_nodes] = self.cell_uy
+        self.node_p[self.cell_nodes] = self.cell_p
+
+        # State at t_n. `old` holds (v_n, p_n) in the mixed layout so updates are array copies.
+        self.solution = fem.Function(self.W, name="increment")
+        self.old = fem.Function(self.W, name="state")
+        self.deviator = fem.Function(self.S4, name="deviatoric_stress")
+        self.multiplier = fem.Function(self.S, name="plastic_multiplier")
+        self.plastic_factor = fem.Function(self.S, name="plastic_factor")
+        self.plastic_factor.x.array[:] = 1.0
+        self.implex_factor = fem.Function(self.S, name="implex_factor")
+        self.bulk_modulus = fem.Function(self.S, name="bulk_modulus")
+        self.ppp_weight = fem.Function(self.S, name="ppp_weight")
+        self.dt_old = None
+
+        self.dt = fem.Constant(msh, PETSc.ScalarType(1.0))
+        self.coefficients = StepCoefficients(
+            density=fem.Constant(msh, PETSc.ScalarType(density)),
+            shear_modulus=fem.Constant(msh, PETSc.ScalarType(material.shear_modulus)),
+            shear_compliance=fem.Constant(msh, PETSc.ScalarType(1.0 / material.shear_modulus)),
+            dt=self.dt,
+            gravity=fem.Constant(msh, PETSc.ScalarType((0.0, -gravity))),
+            velocity_old=ufl.split(self.old)[0],
+            pressure_old=ufl.split(self.old)[1],
+            deviator_old=self.deviator,
+            implex_factor=self.implex_factor,
+            bulk_modulus=self.bulk_modulus,
+            ppp_weight=self.ppp_weight if self.kinematics.axisymmetric else 1.0,
+        )
+        # One residual form serves the solve and the reactions. The step is linear in (Δu, p), so one
+        # Newton correction from the guess (0, p_n) solves it exactly. (Splitting the residual with
+        # ufl.lhs/rhs instead silently drops the PPP term on p_n in axisymmetry in UFL 2022.2: the two
+        # quadrature rules of S(p_n, q) cancel, and a column at rest then creeps.)
+        test = ufl.TestFunctions(self.W)
+        residual = step_residual(self.kinematics, msh, ufl.split(self.solution), test, self.coefficients,
+                                 stabilised)
+        self.residual = fem.form(residual)
+        self.a = fem.form(ufl.derivative(residual, self.solution, ufl.TrialFunction(self.W)))
+        self.correction = fem.Function(self.W)
+
+        msh.topology.create_connectivity(1, 2)
+        self.facet_tags = facet_tags
+        self.bcs = []
+        self.constrained = {}
+        for condition in dirichlet:
+            facets = facet_tags.find(condition.marker)
+            sub = self.W.sub(0).sub(condition.component)
+            dofs = fem.locate_dofs_topological(sub, 1, facets)
+            self.bcs.append(fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub))
+            self.constrained[(condition.marker, condition.component)] = dofs
+
+        self.A = fem_petsc.create_matrix(self.a)
+        self.b = fem_petsc.create_vector(self.residual)
+        self.ksp = PETSc.KSP().create(self.comm)
+        self.ksp.setOperators(self.A)
+        prefix = f"pfem_step_{id(self)}_"
+        self.ksp.setOptionsPrefix(prefix)
+        options = PETSc.Options()
+        for key, value in (petsc_options or DEFAULT_PETSC_OPTIONS).items():
+            options[f"{prefix}{key}"] = value
+        self.ksp.setFromOptions()
+        for key in (petsc_options or DEFAULT_PETSC_OPTIONS):
+            del options[f"{prefix}{key}"]
+        self._update_geometry_coefficients()
+
+    # ---------------------------------------------------------------- geometry helpers
+    def cell_coordinates(self) -> np.ndarray:
+        """Vertex coordinates of every local cell, (cells, 3, 2), m."""
+        return self.msh.geometry.x[self.cell_nodes, :2]
+
+    def _update_geometry_coefficients(self):
+        centroids = self.cell_coordinates().mean(axis=1)
+        self.ppp_weight.x.array[:] = 2.0 * np.pi * centroids[:, 0] if self.kinematics.axisymmetric else 1.0
+        self.cell_pressure_old = self.old.x.array[self.cell_p].mean(axis=1)
+        self.bulk_modulus.x.array[:] = self.material.tangent_bulk_modulus(self.cell_pressure_old)
+
+    def cell_gradient(self, cell_values: np.ndarray) -> np.ndarray:
+        """Gradient of a P1 vector field per cell, (cells, 3, 3) with the hoop entry Δu_r/r at the centroid.
+
+        Args:
+            cell_values: vertex values per cell, (cells, 3, 2).
+        """
+        X = self.cell_coordinates()
+        jacobian = np.stack([X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]], axis=2)      # columns = edges
+        du = np.stack([cell_values[:, 1] - cell_values[:, 0], cell_values[:, 2] - cell_values[:, 0]], axis=2)
+        grad2 = du @ np.linalg.inv(jacobian)
+        grad = np.zeros((X.shape[0], 3, 3))
+        grad[:, :2, :2] = grad2
+        if self.kinematics.axisymmetric:
+            grad[:, 2, 2] = cell_values[:, :, 0].mean(axis=1) / X[:, :, 0].mean(axis=1)
+        return grad
+
+    def signed_areas(self, displacement: np.ndarray | None = None) -> np.ndarray:
+        """Signed area of every local cell after adding a per-node displacement (nodes, 2), m²."""
+        x = self.msh.geometry.x[:, :2] if displacement is None else self.msh.geometry.x[:, :2] + displacement
+        X = x[self.cell_nodes]
+        e1, e2 = X[:, 1] - X[:, 0], X[:, 2] - X[:, 0]
+        return 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+
+    def cell_size(self) -> np.ndarray:
+        """Longest edge of every local cell, m."""
+        X = self.cell_coordinates()
+        edges = X[:, [1, 2, 0]] - X
+        return np.sqrt((edges**2).sum(axis=2)).max(axis=1)
+
+    # ---------------------------------------------------------------- state views
+    def nodal_increment(self) -> np.ndarray:
+        """Solved displacement increment per geometry node, (nodes, 2), m."""
+        a = self.solution.x.array
+        return np.stack([a[self.node_ux], a[self.node_uy]], axis=1)
+
+    def nodal_velocity(self) -> np.ndarray:
+        """Velocity v_n per geometry node, (nodes, 2), m/s."""
+        a = self.old.x.array
+        return np.stack([a[self.node_ux], a[self.node_uy]], axis=1)
+
+    def nodal_pressure(self) -> np.ndarray:
+        """Mean stress p_n per geometry node, Pa (negative in compression)."""
+        return self.old.x.array[self.node_p]
+
+    def cell_stress(self) -> np.ndarray:
+        """Cauchy stress per cell as 4-vectors (s_n + p_n I), Pa."""
+        stress = self.deviator.x.array.reshape(-1, 4).copy()
+        stress[:, :3] += self.old.x.array[self.cell_p].mean(axis=1)[:, None]
+        return stress
+
+    # ---------------------------------------------------------------- the step
+    def solve(self, dt: float) -> StepCheck:
+        """Assemble and solve the step with time step `dt`; no state changes. Returns the checks' verdict."""
+        t0 = time.perf_counter()
+        self.dt.value = dt
+        dt_old = dt if self.dt_old is None else self.dt_old
+        self.implex_factor.x.array[:] = mat.implex_factor(self.material, self.multiplier.x.array, dt, dt_old)
+        t1 = time.perf_counter()
+        self.A.zeroEntries()
+        fem_petsc.assemble_matrix(self.A, self.a, bcs=self.bcs)
+        self.A.assemble()
+        guess = self.solution.x.array
+        guess[:] = 0.0
+        guess[self.node_p] = self.old.x.array[self.node_p]
+        with self.b.localForm() as b_local:
+            b_local.set(0.0)
+        fem_petsc.assemble_vector(self.b, self.residual)
+        fem_petsc.apply_lifting(self.b, [self.a], bcs=[self.bcs], x0=[self.solution.vector], scale=-1.0)
+        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        fem_petsc.set_bc(self.b, self.bcs, self.solution.vector, -1.0)
+        t2 = time.perf_counter()
+        self.ksp.solve(self.b, self.correction.vector)
+        self.correction.x.scatter_forward()
+        self.solution.x.array[:] -= self.correction.x.array
+        t3 = time.perf_counter()
+        self.timings.assemble += t2 - t1
+        self.timings.solve += t3 - t2
+        self.last_solve_iterations = self.ksp.getIterationNumber()
+        self.timings.other += t1 - t0
+        reason = self.ksp.getConvergedReason()
+        if reason < 0:
+            return self._verdict(f"linear solver failed (KSP reason {reason})")
+        if not np.all(np.isfinite(self.solution.x.array)):
+            return self._verdict("NaN or Inf in the solution")
+        areas_new = self.signed_areas(self.nodal_increment())
+        areas_old = self.signed_areas()
+        if np.any(areas_new * np.sign(areas_old) <= 0.0):
+            return self._verdict("an element would invert")
+        return self._verdict("")
+
+    def _verdict(self, local_reason: str) -> StepCheck:
+        reasons = [r for r in self.comm.allgather(local_reason) if r]
+        return StepCheck(ok=not reasons, reason=reasons[0] if reasons else "")
+
+    def commit(self):
+        """Accept the solved step: constitutive update at the cells, new (v, p), nodes moved to Ω_{n+1}.
+
+        Also stores the supports' reactions of the step (see `support_reactions`, `support_force`).
+        """
+        t0 = time.perf_counter()
+        self._store_reactions()
+        dt = float(self.dt.value)
+        a = self.solution.x.array
+        increments = np.stack([a[self.cell_ux], a[self.cell_uy]], axis=2)
+        grad_du = self.cell_gradient(increments)
+        stress_old = self.cell_stress()
+        pressure_new = a[self.cell_p].mean(axis=1)
+        trial = mat.trial_deviator(self.material, stress_old, grad_du)
+        update = mat.return_map(self.material, trial, pressure_new, dt)
+        self.deviator.x.array[:] = update.deviatoric_stress.ravel()
+        self.multiplier.x.array[:] = update.multiplier
+        self.plastic_factor.x.array[:] = update.plastic_factor
+        t1 = time.perf_counter()
+
+        u_dofs = np.concatenate([self.node_ux, self.node_uy])
+        self.old.x.array[u_dofs] = a[u_dofs] / dt
+        self.old.x.array[self.node_p] = a[self.node_p]
+        self.msh.geometry.x[:, :2] += self.nodal_increment()
+        self.dt_old = dt
+        self._update_geometry_coefficients()
+        self.timings.material += t1 - t0
+        self.timings.other += time.perf_counter() - t1
+        self.timings.steps += 1
+
+    # ---------------------------------------------------------------- diagnostics on the current mesh
+    def kinetic_energy(self) -> float:
+        """½ ∫ ρ |v_n|² dV, J (J per metre of depth in plane strain)."""
+        v = ufl.split(self.old)[0]
+        dx = ufl.Measure("dx", domain=self.msh)
+        form = fem.form(0.5 * self.coefficients.density * self.kinematics.volume_weight() * ufl.inner(v, v) * dx)
+        return self.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
+
+    def volume(self) -> float:
+        """Volume of Ω_n, m³ (m² per metre of depth in plane strain)."""
+        one = fem.Constant(self.msh, PETSc.ScalarType(1.0))
+        form = fem.form(one * self.kinematics.volume_weight() * ufl.Measure("dx", domain=self.msh))
+        return self.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
+
+    def _store_reactions(self):
+        """Keep the step residual at the solution (evaluated on Ω_n with the step's coefficients).
+
+        At a constrained dof it is the force the SUPPORT exerts on the material, N (per metre of depth
+        in plane strain; full ring in axisymmetry). Called by `commit` before the state moves on.
+        """
+        vector = fem_petsc.assemble_vector(self.residual)
+        vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self.reaction_residual = vector.array_r.copy()
+        vector.destroy()
+        self.reaction_positions = self.msh.geometry.x[:, :2] + self.nodal_increment()
+
+    def support_reactions(self, marker: int, component: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Owned nodes of one support: local geometry indices, coordinates on Ω_{n+1} (m), forces (N)."""
+        dofs = self.constrained[(marker, component)]
+        owned = dofs[dofs < self.reaction_residual.size]
+        node_dofs = self.node_ux if component == 0 else self.node_uy
+        node_of_dof = np.full(self.solution.x.array.size, -1, dtype=np.int64)
+        node_of_dof[node_dofs] = np.arange(node_dofs.size)
+        nodes = node_of_dof[owned]
+        return nodes, self.reaction_positions[nodes], self.reaction_residual[owned]
+
+    def support_force(self, markers: list[int], component: int) -> float:
+        """Total force of the supports on `markers` along `component`, N; nodes shared by two count once."""
+        dofs = np.unique(np.concatenate([self.constrained[(m, component)] for m in markers]))
+        owned = dofs[dofs < self.reaction_residual.size]
+        return self.comm.allreduce(float(self.reaction_residual[owned].sum()), op=MPI.SUM)
+
+    def destroy(self):
+        """Free the PETSc objects (collective)."""
+        self.ksp.destroy()
+        self.A.destroy()
+        self.b.destroy()
+
+
+@dataclass
+class TimeControl:
+    """Adaptive time-step rule: Δt bounded by how far nodes may travel relative to their element size.
+
+    Attributes:
+        dt: initial (and, when not adaptive, fixed) time step, s.
+        min_dt, max_dt: bounds, s.
+        adaptive: adapt Δt to the node travel.
+        travel_fraction: largest node travel per step as a fraction of the local element size.
+        growth: largest factor by which Δt may grow from one step to the next.
+    """
+
+    dt: float
+    min_dt: float
+    max_dt: float
+    adaptive: bool = True
+    travel_fraction: float = 0.2
+    growth: float = 1.25
+    history: list = field(default_factory=list)
+
+    def next_dt(self, step: MixedStep, dt_accepted: float) -> float:
+        """Time step for the next step after `dt_accepted` was taken."""
+        if not self.adaptive:
+            return self.dt
+        speed = np.linalg.norm(step.nodal_velocity(), axis=1)[step.cell_nodes].max(axis=1)
+        local = np.min(step.cell_size() / np.maximum(speed, 1e-30), initial=np.inf)
+        travel_limited = self.travel_fraction * step.comm.allreduce(local, op=MPI.MIN)
+        return float(np.clip(min(travel_limited, self.growth * dt_accepted), self.min_dt, self.max_dt))
+
+
+def advance(step: MixedStep, dt: float, control: TimeControl, time_now: float) -> float:
+    """Take one step, halving Δt on failure down to `min_dt`; returns the Δt taken.
+
+    Raises:
+        SimulationError: when even `min_dt` fails, naming the time and the reason.
+    """
+    while True:
+        check = step.solve(dt)
+        if check.ok:
+            step.commit()
+            return dt
+        if not control.adaptive or dt <= control.min_dt * (1.0 + 1e-12):
+            raise SimulationError(f"step at t = {time_now:.6g} s failed with dt = {dt:.3g} s: {check.reason}; "
+                                  f"no smaller step is allowed (min_dt = {control.min_dt:.3g} s)")
+        dt = max(0.5 * dt, control.min_dt)

@@ -1,0 +1,58 @@
+"""The silo scene end to end on a tiny fill: outputs exist and the confinement stage obeys statics.
+
+A frictionless-walled silo at rest carries its weight on the bottom, and the wall pressure follows
+K ρ g (H − z) with K the elastic K0 = λ/(λ + 2G) of a fill that has not yielded (b1 = 1 keeps the
+uniaxial-strain state inside the cone). Runs serially and under `mpirun -n 2`.
+"""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from dolfinx_pfem import scenes
+from dolfinx_pfem.config import load_case
+
+TINY = ["silo.diameter=1.0", "silo.fill_height=1.0", "silo.outlet_diameter=0.2", "silo.outlet_edge_radius=0.01",
+        "mesh.size=0.1", "mesh.fine_size=0.05", "time.end=0.3", "silo.outlet_open_time=0.3", "output.every=0.1"]
+
+
+def test_tiny_silo_confinement(shared_tmp):
+    case = load_case("silo-quick", TINY)
+    scenes.validate(case)
+    summary = scenes.run(case, shared_tmp)
+    for name in ("summary.json", "timeseries.csv", "wall_pressure.csv", "fields.pvd", "pressure.pvd",
+                 "wall_pressure.png", "pressure_field.png"):
+        assert (shared_tmp / name).exists(), name
+    lame = case.material.bulk_modulus - 2.0 * case.material.shear_modulus / 3.0
+    k0 = lame / (lame + 2.0 * case.material.shear_modulus)
+    assert summary["bottom_force_over_weight"] == pytest.approx(1.0, abs=2e-3)      # at rest: statics
+    assert summary["lateral_pressure_ratio"] == pytest.approx(k0, rel=0.02)          # Janssen, μ = 0
+    assert summary["wall_pressure_rms_dev_rel"] < 0.02
+    assert abs(summary["volume_change_rel"]) < 1e-3
+    assert summary["not_modelled"], "wall friction 0.6 is not modelled yet and the summary must say so"
+    written = json.loads((shared_tmp / "summary.json").read_text())
+    assert written["steps"] == summary["steps"] > 0
+
+
+@pytest.mark.serial
+def test_cli_run_writes_the_run_directory(tmp_path):
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "dolfinx_pfem", "run", "silo-quick", "--out", str(out)]
+    for item in TINY + ["output.fields=false", "output.figures=false"]:
+        args += ["--set", item]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (out / "case.toml").exists() and (out / "summary.json").exists()
+    assert "fill_height = 1.0" in (out / "case.toml").read_text()
+
+
+@pytest.mark.serial
+def test_unavailable_scheme_is_bad_input(tmp_path):
+    out = tmp_path / "run"
+    done = subprocess.run([sys.executable, "-m", "dolfinx_pfem", "run", "silo-quick", "--out", str(out),
+                           "--set", "solver.scheme=implicit"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert "[solver] scheme" in done.stderr and "implicit" in done.stderr
+    assert not out.exists()
