@@ -32,12 +32,12 @@ test: setup
 	@$(MAKE) --no-print-directory test-mpi
 
 test-serial:
-	$(VPY) -m pytest -q tests
+	$(VPY) -m pytest -q --color=no tests
 
 # tests/test_environment.py holds an MPI-collective test, so "no tests collected" (exit 5)
 # cannot happen legitimately here and is treated as a failure like any other.
 test-mpi:
-	$(MPI_ENV) $(MPIRUN) -n $(NP) $(OVERSUBSCRIBE) $(VPY) -m pytest -q -p no:cacheprovider -m "not serial" tests
+	$(MPI_ENV) $(MPIRUN) -n $(NP) $(OVERSUBSCRIBE) $(VPY) -m pytest -q --color=no -p no:cacheprovider -m "not serial" tests
 
 clean:
 	rm -rf .pytest_cache results
