@@ -113,19 +113,21 @@ def run(case: Case, outdir: Path) -> dict:
         if fields:
             fields.write(step, t)
 
-    t, dt, steps = 0.0, case.time.dt, 0
+    t, steps = 0.0, 0
+    proposed = case.time.dt      # the step the controller wants; output times may clip the one taken
     next_output = case.output.every
     with Progress(comm, end, headline="load/weight") as progress:
         while t < end * (1.0 - 1e-12):
-            dt = min(dt, end - t, max(next_output - t, case.time.min_dt))
-            dt = advance(step, dt, control, t)
+            clipped = min(proposed, end - t, max(next_output - t, case.time.min_dt))
+            dt = advance(step, clipped, control, t)
             t += dt
             steps += 1
             if t >= next_output * (1.0 - 1e-9) or t >= end * (1.0 - 1e-12):
                 record(t, dt)
                 next_output += case.output.every
-            progress.update(t, dt, nodes, history[-1]["bottom_force_n"] / history[-1]["weight_n"] if history else 0.0)
-            dt = control.next_dt(step, dt)
+            load = history[-1]["bottom_force_n"] / history[-1]["weight_n"] if history else 0.0
+            progress.update(t, dt, nodes, load)
+            proposed = control.next_dt(step, dt if dt < clipped else max(dt, proposed))
     if fields:
         fields.close()
     series.close()
