@@ -16,7 +16,7 @@ Sign conventions: tension positive, p = tr σ / 3 negative in compression; gravi
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import ufl
@@ -155,7 +155,6 @@ class MixedStep:
         self.correction = fem.Function(self.W)
 
         msh.topology.create_connectivity(1, 2)
-        self.facet_tags = facet_tags
         self.bcs = []
         self.constrained = {}
         for condition in dirichlet:
@@ -267,7 +266,6 @@ class MixedStep:
         t3 = time.perf_counter()
         self.timings.assemble += t2 - t1
         self.timings.solve += t3 - t2
-        self.last_solve_iterations = self.ksp.getIterationNumber()
         self.timings.other += t1 - t0
         reason = self.ksp.getConvergedReason()
         if reason < 0:
@@ -381,7 +379,6 @@ class TimeControl:
     adaptive: bool = True
     travel_fraction: float = 0.2
     growth: float = 1.25
-    history: list = field(default_factory=list)
 
     def next_dt(self, step: MixedStep, dt_accepted: float) -> float:
         """Time step for the next step after `dt_accepted` was taken."""

@@ -6,7 +6,6 @@ Columns are W × H = 1 m × 2 m with slip walls (u_x = 0 on both sides, u_y = 0 
 
 import numpy as np
 import pytest
-import ufl
 from dolfinx import fem
 from dolfinx import mesh as dmesh
 from mpi4py import MPI

@@ -58,7 +58,3 @@ def tensor_from_vector4(s):
     """3×3 symmetric tensor from a 4-vector of tensor components (in-plane xx, yy, out-of-plane, shear)."""
     return ufl.as_matrix([[s[0], s[3], 0.0], [s[3], s[1], 0.0], [0.0, 0.0, s[2]]])
 
-
-def vector4_from_tensor(t):
-    """4-vector (xx, yy, out-of-plane, xy) of a 3×3 tensor (symmetric part of the shear)."""
-    return ufl.as_vector([t[0, 0], t[1, 1], t[2, 2], 0.5 * (t[0, 1] + t[1, 0])])
