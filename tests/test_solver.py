@@ -22,7 +22,7 @@ BULK, SHEAR = 60e6, 7e6
 MODELS = ["plane_strain", "axisymmetric"]
 
 
-def column(model: str, friction: float, nx: int = 10, ny: int = 20) -> MixedStep:
+def column(model: str, friction: float, nx: int = 10, ny: int = 20, bulk_modulus: float = BULK) -> MixedStep:
     msh = dmesh.create_rectangle(MPI.COMM_WORLD, [[0.0, 0.0], [WIDTH, HEIGHT]], [nx, ny])
     msh.topology.create_connectivity(1, 2)
     sides = [(LEFT, lambda x: np.isclose(x[0], 0.0)), (RIGHT, lambda x: np.isclose(x[0], WIDTH)),
@@ -32,7 +32,7 @@ def column(model: str, friction: float, nx: int = 10, ny: int = 20) -> MixedStep
     facets = np.concatenate(facets)
     order = np.argsort(facets)
     tags = dmesh.meshtags(msh, 1, facets[order], values[order])
-    material = mat.DruckerPrager(shear_modulus=SHEAR, bulk_modulus=BULK, bulk_modulus_slope=0.0,
+    material = mat.DruckerPrager(shear_modulus=SHEAR, bulk_modulus=bulk_modulus, bulk_modulus_slope=0.0,
                                  friction=friction, cohesion=0.0, relaxation_time=2e-7)
     supports = [DirichletCondition(LEFT, 0), DirichletCondition(RIGHT, 0), DirichletCondition(BOTTOM, 1)]
     return MixedStep(msh, tags, model, material, DENSITY, GRAVITY, supports)
@@ -125,3 +125,23 @@ def test_elastic_column_lateral_ratio(model):
     assert sums[0] / sums[1] == pytest.approx(lame / (lame + 2.0 * SHEAR), rel=5e-3)
     vertical = global_max(step.comm, np.abs(-stress[:, 1] - DENSITY * GRAVITY * depth)) / (DENSITY * GRAVITY * top)
     assert vertical < 0.01
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_hydrostatic_pressure_error_falls_as_bulk_modulus_grows(model):
+    """Paper Fig. 9a: measured against the fill as placed (height H0), the pressure error is the column's
+    compaction, ~ρ g H0 / (2κ) relative, until it meets the discretisation floor (~1e-4 here): measured
+    5.6e-3, 5.0e-4, 1.7e-4 (plane strain) for κ = 6, 60, 600 MPa. b1 = 0, settled dynamically: a fill
+    without shear strength needs its inertia for a well-posed step."""
+    errors = []
+    for bulk in (6e6, 60e6, 600e6):
+        step = column(model, friction=0.0, bulk_modulus=bulk)
+        placed = step.msh.geometry.x[:, 1].copy()
+        settle(step, end=1.0)
+        exact = -DENSITY * GRAVITY * (HEIGHT - placed)
+        errors.append(global_max(step.comm, np.abs(step.nodal_pressure() - exact)) / (DENSITY * GRAVITY * HEIGHT))
+        step.destroy()
+    compaction = DENSITY * GRAVITY * HEIGHT / (2.0 * 6e6)
+    assert 0.5 * compaction < errors[0] < 2.0 * compaction, errors
+    assert errors[0] / errors[1] > 8.0 and errors[1] > errors[2], errors
+    assert errors[2] < 3e-4, errors
