@@ -128,6 +128,7 @@ class MixedStep:
         self.bulk_modulus = fem.Function(self.S, name="bulk_modulus")
         self.ppp_weight = fem.Function(self.S, name="ppp_weight")
         self.dt_old = None
+        self.reaction_residual = None
 
         self.dt = fem.Constant(msh, PETSc.ScalarType(1.0))
         self.coefficients = StepCoefficients(
@@ -282,13 +283,17 @@ class MixedStep:
         reasons = [r for r in self.comm.allgather(local_reason) if r]
         return StepCheck(ok=not reasons, reason=reasons[0] if reasons else "")
 
-    def commit(self):
+    def commit(self, store_reactions: bool = False):
         """Accept the solved step: constitutive update at the cells, new (v, p), nodes moved to Ω_{n+1}.
 
-        Also stores the supports' reactions of the step (see `support_reactions`, `support_force`).
+        With `store_reactions`, first keeps the supports' reactions of the step (one extra vector
+        assembly; see `support_reactions`, `support_force`); otherwise older reactions are forgotten.
         """
         t0 = time.perf_counter()
-        self._store_reactions()
+        if store_reactions:
+            self._store_reactions()
+        else:
+            self.reaction_residual = None
         dt = float(self.dt.value)
         a = self.solution.x.array
         increments = np.stack([a[self.cell_ux], a[self.cell_uy]], axis=2)
@@ -338,8 +343,13 @@ class MixedStep:
         vector.destroy()
         self.reaction_positions = self.msh.geometry.x[:, :2] + self.nodal_increment()
 
+    def _require_reactions(self):
+        if self.reaction_residual is None:
+            raise RuntimeError("no reactions stored for the last step: commit it with store_reactions=True")
+
     def support_reactions(self, marker: int, component: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Owned nodes of one support: local geometry indices, coordinates on Ω_{n+1} (m), forces (N)."""
+        self._require_reactions()
         dofs = self.constrained[(marker, component)]
         owned = dofs[dofs < self.reaction_residual.size]
         node_dofs = self.node_ux if component == 0 else self.node_uy
@@ -350,6 +360,7 @@ class MixedStep:
 
     def support_force(self, markers: list[int], component: int) -> float:
         """Total force of the supports on `markers` along `component`, N; nodes shared by two count once."""
+        self._require_reactions()
         dofs = np.unique(np.concatenate([self.constrained[(m, component)] for m in markers]))
         owned = dofs[dofs < self.reaction_residual.size]
         return self.comm.allreduce(float(self.reaction_residual[owned].sum()), op=MPI.SUM)
@@ -390,8 +401,11 @@ class TimeControl:
         return float(np.clip(min(travel_limited, self.growth * dt_accepted), self.min_dt, self.max_dt))
 
 
-def advance(step: MixedStep, dt: float, control: TimeControl, time_now: float) -> float:
+def advance(step: MixedStep, dt: float, control: TimeControl, time_now: float,
+            store_reactions: bool = False) -> float:
     """Take one step, halving Δt on failure down to `min_dt`; returns the Δt taken.
+
+    `store_reactions` keeps the supports' reactions of the step taken (for output steps).
 
     Raises:
         SimulationError: when even `min_dt` fails, naming the time and the reason.
@@ -399,7 +413,7 @@ def advance(step: MixedStep, dt: float, control: TimeControl, time_now: float) -
     while True:
         check = step.solve(dt)
         if check.ok:
-            step.commit()
+            step.commit(store_reactions)
             return dt
         if not control.adaptive or dt <= control.min_dt * (1.0 + 1e-12):
             raise SimulationError(f"step at t = {time_now:.6g} s failed with dt = {dt:.3g} s: {check.reason}; "

@@ -43,7 +43,7 @@ def settle(step: MixedStep, end: float = 0.5):
     control = TimeControl(dt=1e-3, min_dt=1e-6, max_dt=5e-3)
     t, dt = 0.0, control.dt
     while t < end:
-        dt = advance(step, min(dt, end - t), control, t)
+        dt = advance(step, min(dt, end - t), control, t, store_reactions=True)
         t += dt
         dt = control.next_dt(step, dt)
 

@@ -119,7 +119,8 @@ def run(case: Case, outdir: Path) -> dict:
     with Progress(comm, end, headline="load/weight") as progress:
         while t < end * (1.0 - 1e-12):
             clipped = min(proposed, end - t, max(next_output - t, case.time.min_dt))
-            dt = advance(step, clipped, control, t)
+            output_step = t + clipped >= min(next_output, end) * (1.0 - 1e-9)
+            dt = advance(step, clipped, control, t, store_reactions=output_step)
             t += dt
             steps += 1
             if t >= next_output * (1.0 - 1e-9) or t >= end * (1.0 - 1e-12):
@@ -127,7 +128,7 @@ def run(case: Case, outdir: Path) -> dict:
                 next_output += case.output.every
             load = history[-1]["bottom_force_n"] / history[-1]["weight_n"] if history else 0.0
             progress.update(t, dt, nodes, load)
-            proposed = control.next_dt(step, dt if dt < clipped else max(dt, proposed))
+            proposed = control.next_dt(step, dt if dt < clipped else proposed)
     if fields:
         fields.close()
     series.close()
