@@ -195,26 +195,28 @@ def silo_discharge(outdir: Path, case, history, profiles, summary) -> list[str]:
     return names
 
 
-def silo_markers(outdir: Path, case, markers) -> list[str]:
-    """Marker layers at the opening and at up to five evenly spaced discharged volumes (paper Figs. 3, 5, 6);
-    rank 0 only. `markers`: (time, discharged volume, positions (levels, points, 2)) per output time."""
-    opening = case.silo.outlet_open_time
-    during = [m for m in markers if m[0] >= opening - 1e-9]
-    if not during:
+def silo_markers(outdir: Path, case, volumes, positions, snapshots) -> list[str]:
+    """Marker layers at the snapshot volumes (paper Figs. 3, 5, 6: 1, 5, 10, 15, 17, 20 m³ of 20 m³); rank 0.
+
+    `volumes` (T,) discharged volume per output row, `positions` (T, levels, per level, 2), `snapshots`
+    [(target volume, row)] from `silo_report.snapshot_indices`. The initial heights of the 2nd and 4th
+    levels are drawn dotted red, as in the paper.
+    """
+    if not snapshots:
         return []
-    volumes = np.array([m[1] for m in during])
-    targets = np.linspace(0.0, volumes[-1], 6)
-    chosen = [during[int(np.argmin(np.abs(volumes - v)))] for v in targets]
-    chosen = list({id(m): m for m in chosen}.values())
     radius = 0.5 * case.silo.diameter
-    fig, axes = plt.subplots(1, len(chosen), figsize=(2.2 * len(chosen) + 1, 5), sharey=True)
-    for ax, (time_s, volume, lines) in zip(np.atleast_1d(axes), chosen):
-        for line in lines:
-            ax.plot(line[:, 0], line[:, 1], "k-", lw=1)
+    first = snapshots[0][1]
+    fig, axes = plt.subplots(1, len(snapshots), figsize=(2.2 * len(snapshots) + 1, 5), sharey=True)
+    for ax, (target, row) in zip(np.atleast_1d(axes), snapshots):
+        for k in (1, 3):
+            if k < positions.shape[1]:
+                ax.axhline(np.nanmean(positions[first, k, :, 1]), color="r", lw=0.8, ls=":")
+        for line in positions[row]:
+            ax.plot(line[:, 0], line[:, 1], "b-", lw=1)
         ax.set_xlim(0, radius)
         ax.set_ylim(-0.1 * case.silo.fill_height, 1.05 * case.silo.fill_height)
         ax.set_aspect("equal")
-        ax.set_title(f"{volume:.3g} m³\nt = {time_s:.2f} s", fontsize=8)
+        ax.set_title(f"{volumes[row]:.3g} m³", fontsize=9)
         ax.set_xlabel("r [m]" if case.model == "axisymmetric" else "x [m]")
     np.atleast_1d(axes)[0].set_ylabel("height [m]")
     fig.suptitle(f"{case.name}: marker layers during the discharge")
@@ -222,3 +224,60 @@ def silo_markers(outdir: Path, case, markers) -> list[str]:
     fig.savefig(outdir / "markers.png", dpi=130)
     plt.close(fig)
     return ["markers.png"]
+
+
+def silo_marker_trajectories(outdir: Path, case, positions, snapshots, opening_row: int, every: int = 5) -> list[str]:
+    """Paper Fig. 4: the odd levels (1st, 3rd, ... from the bottom), every `every`-th marker's path from the opening
+    (grey), and the level through those markers at each snapshot (blue line, black dots); rank 0."""
+    if not snapshots:
+        return []
+    radius = 0.5 * case.silo.diameter
+    fig, ax = plt.subplots(figsize=(4.5, 6.5))
+    chosen = np.arange(0, positions.shape[2], every)
+    for level in range(0, positions.shape[1], 2):
+        paths = positions[opening_row:, level, chosen]          # (T, markers, 2)
+        for k in range(chosen.size):
+            ax.plot(paths[:, k, 0], paths[:, k, 1], color="0.6", lw=0.6)
+        for _, row in [(None, opening_row)] + list(snapshots):
+            points = positions[row, level, chosen]
+            ax.plot(points[:, 0], points[:, 1], "b-", lw=0.9)
+            ax.plot(points[:, 0], points[:, 1], "k.", ms=3)
+    ax.set_xlim(0, radius)
+    ax.set_ylim(-0.05 * case.silo.fill_height, 1.05 * case.silo.fill_height)
+    ax.set_aspect("equal")
+    ax.set_xlabel("r [m]" if case.model == "axisymmetric" else "x [m]")
+    ax.set_ylabel("height [m]")
+    ax.set_title(f"{case.name}: odd levels at the opening and the snapshots,\nevery {every}th marker's path (grey)",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(outdir / "marker_trajectories.png", dpi=130)
+    plt.close(fig)
+    return ["marker_trajectories.png"]
+
+
+def silo_velocity_fields(outdir: Path, case, fields, threshold: float = 0.1) -> list[str]:
+    """Paper Fig. 7: material faster than `threshold` (m/s) dark, slower light, at each snapshot; rank 0.
+
+    `fields`: [(discharged volume m³, vertices (n, 2), triangles (m, 3), speed (n,))].
+    """
+    if not fields:
+        return []
+    mirror = case.model == "axisymmetric"
+    fig, axes = plt.subplots(1, len(fields), figsize=(2.6 * len(fields) + 1, 5), sharey=True)
+    for ax, (volume, vertices, triangles, speed) in zip(np.atleast_1d(axes), fields):
+        if mirror:
+            vertices = np.concatenate([vertices, vertices * [-1.0, 1.0]])
+            triangles = np.concatenate([triangles, triangles + speed.size])
+            speed = np.concatenate([speed, speed])
+        tri = Triangulation(vertices[:, 0], vertices[:, 1], triangles)
+        top = max(float(speed.max()), threshold) * 1.01 + 1e-12
+        ax.tricontourf(tri, speed, levels=[0.0, threshold, top], colors=["#f2e6c9", "#3b2a1a"])
+        ax.set_aspect("equal")
+        ax.set_title(f"{volume:.3g} m³", fontsize=9)
+        ax.set_xlabel("r [m]" if mirror else "x [m]")
+    np.atleast_1d(axes)[0].set_ylabel("height [m]")
+    fig.suptitle(f"{case.name}: speed above {threshold:g} m/s dark, below light")
+    fig.tight_layout()
+    fig.savefig(outdir / "velocity_fields.png", dpi=130)
+    plt.close(fig)
+    return ["velocity_fields.png"]

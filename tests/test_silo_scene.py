@@ -9,9 +9,11 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from dolfinx_pfem import scenes
+from dolfinx_pfem.scenes import silo_report
 from dolfinx_pfem.config import load_case
 
 # Filled over 0.15 s, then 0.15 s to settle before the gate opens at 0.3 s.
@@ -51,12 +53,19 @@ def test_tiny_silo_discharges_through_the_outlet(shared_tmp):
     changes the volume by < 1e-4, measured 2e-6 where the flow at the outlet folds the boundary), and the volume
     change stays below 1 %."""
     # 0.24 m outlet with 0.04 m cells (3 across its radius): with 2 across, a b1 = 1 fill arches over it and stops.
-    case = load_case("silo-quick", TINY + ["silo.outlet_diameter=0.24", "mesh.fine_size=0.04", "time.end=0.6",
-                                           "output.fields=false"])
+    case = load_case("silo-quick", TINY + ["silo.outlet_diameter=0.24", "mesh.fine_size=0.04", "time.end=0.6"])
     summary = scenes.run(case, shared_tmp)
-    for name in ("discharge.png", "max_velocity.png", "wall_pressure_discharge.png", "markers.png"):
+    for name in ("discharge.png", "max_velocity.png", "wall_pressure_discharge.png", "markers.png",
+                 "marker_trajectories.png", "velocity_fields.png", "silo_3d.png"):
         assert name in summary["figures"] and (shared_tmp / name).exists(), name
     assert (shared_tmp / "markers.csv").exists()
+    # The last field snapshot, read back with every rank's piece joined, is the mesh of the last output time.
+    vertices, triangles, _ = silo_report.read_snapshot(silo_report.snapshot_files(shared_tmp)[-1])
+    assert len(vertices) == int(silo_report.read_table(shared_tmp / "timeseries.csv")["nodes"][-1])
+    assert len(np.unique(np.sort(triangles, axis=1), axis=0)) == len(triangles)
+    fractions = summary["stagnant_fraction"]
+    assert len(fractions) == case.output.markers and all(0.0 <= f <= 1.0 for f in fractions)
+    assert summary["flow_pattern"] in ("funnel flow", "mass flow")
     ledger = summary["volume_ledger"]
     assert summary["discharged_volume_m3"] > 1e-3
     assert summary["remeshes"] > 10

@@ -3,8 +3,8 @@
 The fill is meshed in the (r, z) half-plane (axisymmetric, concentric outlet) or the (x, y)
 half-plane (plane strain, slot outlet) and starts stress-free. It is filled gradually: gravity
 ramps from 0 to g over `[silo] fill_time`, then the fill settles behind the closed gate. The wall is
-a rigid tool in frictional Nitsche contact with Coulomb coefficient `[silo] wall_friction`; the
-closed gate and the floor are slip supports (u_z = 0); the axis is a symmetry line. What this stage
+a rigid tool in frictional Nitsche contact with Coulomb coefficient `[silo] wall_friction`, and so are
+the floor (with the outlet's rounded lip) and the closed gate; the axis is a symmetry line. What this stage
 measures and checks against theory:
 
 - the vertical balance: the floor's reaction plus the wall's friction force equal the weight;
@@ -14,8 +14,10 @@ measures and checks against theory:
   cylinder, the half-width B for the plane slot silo), which for μ = 0 is K ρ g (H − z);
 - the settling's kinetic energy decays to rest.
 
-Not modelled yet (issue #6, reported in the summary): opening the gate and the discharge. A run
-stops at the outlet opening time and says so.
+Then the gate opens and the fill discharges through the outlet, remeshed by PFEM; material that falls
+below the outlet leaves through a sink, tracked by the volume ledger. Passive markers on horizontal
+levels show the flow pattern; `silo_report` turns the run's files into the discharge results
+(stagnant fraction per level, the bottom pressure rise) and the flow-pattern figures.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.remesh import Box, SizeField
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
 from dolfinx_pfem.progress import Progress
+from dolfinx_pfem.scenes import silo_report
 from dolfinx_pfem.scenes.common import step_builder
 from dolfinx_pfem.solver import DirichletCondition, MixedStep, TimeControl, advance
 from dolfinx_pfem.tools import silo_tools
@@ -45,15 +48,6 @@ MARKER_COLUMNS = ["time_s", "discharged_volume_m3", "level", "index", "x_m", "y_
 MARKERS_PER_LEVEL = 41
 
 
-def not_modelled(case: Case) -> list[str]:
-    """What of the case this scene does not simulate yet, in words for the summary and the console."""
-    notes = []
-    if case.time.end > case.silo.outlet_open_time:
-        notes.append("discharge outputs still missing (issue #6): marker trajectories, velocity-field figures, the "
-                     "revolved 3-D view and the parameter studies")
-    return notes
-
-
 def run(case: Case, outdir: Path) -> dict:
     """Fill the silo, let it settle behind the closed gate, open the gate and discharge; returns the summary."""
     comm = MPI.COMM_WORLD
@@ -62,10 +56,6 @@ def run(case: Case, outdir: Path) -> dict:
     axisymmetric = case.model == "axisymmetric"
     radius, height = 0.5 * silo.diameter, silo.fill_height
     outlet_radius = 0.5 * silo.outlet_diameter
-    notes = not_modelled(case)
-    if comm.rank == 0:
-        for note in notes:
-            print(f"note: {note}")
 
     # Wall, floor (with the rounded outlet lip) and gate are frictional contact tools; only the axis is a support.
     # Tools are evaluated at the end of each step: the gate must still be there for the step ending at the opening.
@@ -92,7 +82,6 @@ def run(case: Case, outdir: Path) -> dict:
     series = TableWriter(comm, outdir / "timeseries.csv", TIMESERIES_COLUMNS)
     wall_table = TableWriter(comm, outdir / "wall_pressure.csv", WALL_PRESSURE_COLUMNS)
     marker_table = TableWriter(comm, outdir / "markers.csv", MARKER_COLUMNS)
-    markers = []                  # rank 0: (time, discharged volume, positions (levels, per level, 2))
     history = []
     profiles = []
     confinement = None
@@ -120,7 +109,6 @@ def run(case: Case, outdir: Path) -> dict:
         tracers = domain.tracer_positions()
         if comm.rank == 0:
             tracers = tracers.reshape(len(levels), MARKERS_PER_LEVEL, 2)
-            markers.append((t, discharged, tracers))
             marker_table.write_many([{"time_s": t, "discharged_volume_m3": discharged, "level": k, "index": i,
                                       "x_m": x, "y_m": y}
                                      for k, line in enumerate(tracers) for i, (x, y) in enumerate(line)])
@@ -172,7 +160,9 @@ def run(case: Case, outdir: Path) -> dict:
                "remeshes": len(domain.reports), "stopped_because": stopped_because}
     summary["confinement"] = confinement
     summary.update(discharge_summary(case, domain, history))
-    summary["not_modelled"] = notes
+    if confinement is not None:
+        summary.update(comm.bcast(silo_report.discharge_report(outdir, case) if comm.rank == 0 else None, root=0))
+    summary["not_modelled"] = []
     summary["wall_time_s"] = time.perf_counter() - wall_clock
     summary["timings"] = {"step": step.timings.as_dict(), "remesh_s": sum(p["total"] for p in domain.timings)}
     figures = []
@@ -182,7 +172,7 @@ def run(case: Case, outdir: Path) -> dict:
                                          [p for p in profiles if p[0] <= opening], confinement)
         if comm.rank == 0:
             figures += plots.silo_discharge(outdir, case, history, profiles, summary)
-            figures += plots.silo_markers(outdir, case, markers)
+            figures += silo_report.discharge_figures(outdir, case)
         figures = comm.bcast(figures, root=0)
     summary["figures"] = figures
     write_summary(comm, outdir / "summary.json", summary)
