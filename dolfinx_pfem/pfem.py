@@ -141,6 +141,7 @@ class PfemDomain:
         self.step = self.build_step(self.bundle)
         self.ledger = VolumeLedger(initial=self.step.volume())
         self.steps_since_remesh = 0
+        self.retired_step_timings: dict = {}     # the time steps' phase totals on the meshes remeshed away
         self.next_id = None
         self.tracer_cells = np.empty(0, dtype=np.int64)     # rank 0: triangle row per tracer (−1: left)
         self.tracer_bary = np.empty((0, 3))
@@ -193,6 +194,20 @@ class PfemDomain:
             return True
         return self.worst_quality() < self.settings.min_quality
 
+    def step_timings(self) -> dict:
+        """The time steps' wall-clock seconds per phase and counts, summed over every mesh of the run."""
+        total = dict(self.retired_step_timings)
+        _accumulate(total, self.step.timings.as_dict())
+        return total
+
+    def remesh_timings(self) -> dict:
+        """Remeshing's wall-clock seconds per phase (gather, remesh, transfer, distribute, build, load, total),
+        summed over the run, and the number of remeshes."""
+        total = {"remeshes": len(self.timings)}
+        for phases in self.timings:
+            _accumulate(total, {f"{k}_s": v for k, v in phases.items()})
+        return total
+
     def step_taken(self) -> None:
         """Count a committed step for the `every` trigger."""
         self.steps_since_remesh += 1
@@ -235,6 +250,7 @@ class PfemDomain:
                                   f"(quality {report.quality})")
         self.next_id = report.next_id
         t3 = clock()
+        _accumulate(self.retired_step_timings, self.step.timings.as_dict())
         self.step.destroy()
         self.bundle = to_dolfinx_mesh(self.comm, self.particles)
         t4 = clock()
@@ -249,3 +265,8 @@ class PfemDomain:
         self.steps_since_remesh = 0
         self.reports.append(report)
         return report
+
+
+def _accumulate(total: dict, part: dict) -> None:
+    for key, value in part.items():
+        total[key] = total.get(key, 0) + value

@@ -11,10 +11,11 @@ import sys
 
 import numpy as np
 import pytest
+from mpi4py import MPI
 
 from dolfinx_pfem import scenes
 from dolfinx_pfem.scenes import silo_report
-from dolfinx_pfem.config import load_case
+from dolfinx_pfem.config import case_to_toml, load_case
 
 # Filled over 0.15 s, then 0.15 s to settle before the gate opens at 0.3 s.
 TINY = ["silo.diameter=1.0", "silo.fill_height=1.0", "silo.outlet_diameter=0.2", "silo.outlet_edge_radius=0.01",
@@ -66,6 +67,16 @@ def test_tiny_silo_discharges_through_the_outlet(shared_tmp):
     fractions = summary["stagnant_fraction"]
     assert len(fractions) == case.output.markers and all(0.0 <= f <= 1.0 for f in fractions)
     assert summary["flow_pattern"] in ("funnel flow", "mass flow")
+    # `dolfinx-pfem report DIR` recomputes the same results from the files alone.
+    if MPI.COMM_WORLD.rank == 0:
+        written = json.loads((shared_tmp / "summary.json").read_text())
+        del written["stagnant_fraction"]
+        (shared_tmp / "summary.json").write_text(json.dumps(written))
+        (shared_tmp / "case.toml").write_text(case_to_toml(case))        # as `dolfinx-pfem run` writes it
+        again = silo_report.rereport(shared_tmp)
+        assert again["stagnant_fraction"] == pytest.approx(fractions)
+        assert again["bottom_wall_pressure_rise_rel"] == pytest.approx(summary["bottom_wall_pressure_rise_rel"])
+    MPI.COMM_WORLD.Barrier()
     ledger = summary["volume_ledger"]
     assert summary["discharged_volume_m3"] > 1e-3
     assert summary["remeshes"] > 10

@@ -159,7 +159,6 @@ def run(case: Case, outdir: Path) -> dict:
     outlines = [(0.0, _outline(domain))]          # rank 0: (t, segments (m, 2, 2)); None elsewhere
     if fields:
         fields.write(domain.step, 0.0)            # the column as placed
-    step_timings: dict = {}
     state = {"peak": 0.0, "peak_time": 0.0, "below_since": None}
 
     def record(t: float, dt: float) -> dict:
@@ -221,7 +220,6 @@ def run(case: Case, outdir: Path) -> dict:
                                            f"t = {state['below_since']:.3g} s (rest window {window:.3g} s)")
                         break
                 if domain.due():
-                    _accumulate(step_timings, domain.step.timings.as_dict())
                     domain.remesh()
                 runout = (history[-1]["front_m"] - col.width) / col.width if history else 0.0
                 progress.update(t, dt, domain.step.node_count(), runout)
@@ -234,12 +232,11 @@ def run(case: Case, outdir: Path) -> dict:
             fields.close()
         series.close()
         outline_table.close()
-    _accumulate(step_timings, domain.step.timings.as_dict())
 
     summary = collapse_summary(case, domain, history, t, steps, initial_nodes, state, stopped_because)
     summary["not_modelled"] = notes
     summary["wall_time_s"] = time.perf_counter() - wall_clock
-    summary["timings"] = {"step": step_timings, "remesh": _remesh_timings(domain)}
+    summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     summary["figures"] = figures(outdir, case, domain, history, outlines, summary) if case.output.figures and \
         history else []
     write_summary(comm, outdir / "summary.json", summary)
@@ -250,18 +247,6 @@ def run(case: Case, outdir: Path) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------ diagnostics
-def _accumulate(total: dict, part: dict) -> None:
-    for key, value in part.items():
-        total[key] = total.get(key, 0) + value
-
-
-def _remesh_timings(domain: PfemDomain) -> dict:
-    total: dict = {}
-    for phases in domain.timings:
-        _accumulate(total, {f"{k}_s": v for k, v in phases.items()})
-    return total
-
-
 def _outline(domain: PfemDomain):
     """The material boundary at the current positions as segments (m, 2, 2) on rank 0 (None elsewhere).
 

@@ -164,7 +164,7 @@ def run(case: Case, outdir: Path) -> dict:
         summary.update(comm.bcast(silo_report.discharge_report(outdir, case) if comm.rank == 0 else None, root=0))
     summary["not_modelled"] = []
     summary["wall_time_s"] = time.perf_counter() - wall_clock
-    summary["timings"] = {"step": step.timings.as_dict(), "remesh_s": sum(p["total"] for p in domain.timings)}
+    summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     figures = []
     if case.output.figures and confinement is not None:
         opening = silo.outlet_open_time + 1e-9

@@ -204,3 +204,30 @@ def discharge_figures(outdir: Path, case) -> list[str]:
                          f"{case.name}: t = {times[-1]:.3g} s, {volumes[-1]:.3g} m³ discharged",
                          wall_radius=0.5 * silo.diameter, wall_height=silo.fill_height)
     return names + ([view] if view else [])
+
+
+def rereport(outdir: Path) -> dict:
+    """Recompute the discharge results and figures of a finished silo run in `outdir` from its files, and merge
+    them into its summary.json (serial; the run's own figures stay). Returns the updated summary."""
+    import json
+
+    from dolfinx_pfem.config import load_case
+    from dolfinx_pfem.errors import ConfigError
+
+    outdir = Path(outdir)
+    for name in ("case.toml", "summary.json", "markers.csv", "wall_pressure.csv"):
+        if not (outdir / name).exists():
+            raise ConfigError(f"report {str(outdir)!r}: no {name} (not a finished silo run directory)")
+    case = load_case(str(outdir / "case.toml"))
+    if case.scene != "silo":
+        raise ConfigError(f"report {str(outdir)!r}: [case] scene = {case.scene!r}; only silo runs are re-reported")
+    summary = json.loads((outdir / "summary.json").read_text())
+    summary.update(discharge_report(outdir, case))
+    figures = discharge_figures(outdir, case)
+    summary["figures"] = list(dict.fromkeys(list(summary.get("figures") or []) + figures))
+    from mpi4py import MPI
+
+    from dolfinx_pfem.io import write_summary
+
+    write_summary(MPI.COMM_SELF, outdir / "summary.json", summary)
+    return summary
