@@ -1,10 +1,10 @@
-"""Command line: ``dolfinx-pfem run | check | cases | keys``.
+"""Command line: ``dolfinx-pfem run | study | report | check | cases | keys``.
 
 Exit status: 0 success, 2 bad input (:class:`~dolfinx_pfem.errors.ConfigError`, nothing
 left behind), 1 a run that failed numerically (:class:`~dolfinx_pfem.errors.SimulationError`,
 what was written is kept), 130 interrupted.
 
-Only ``run`` imports the scenes (and so DOLFINx and mpi4py); ``check``, ``cases`` and
+Only ``run``, ``study`` and ``report`` import the scenes (and so DOLFINx and mpi4py); ``check``, ``cases`` and
 ``keys`` need nothing beyond the standard library and ``tomli_w``.
 """
 
@@ -55,6 +55,30 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set(p)
     p.add_argument("--print", dest="print_toml", action="store_true",
                    help="print the resolved case (every default filled in)")
+
+    from dolfinx_pfem.studies import STUDIES  # standard library only: no MPI or DOLFINx
+
+    listing = "\n".join(f"  {s.name:<19} {s.description} (base case: {s.base})" for s in STUDIES.values())
+    p = sub.add_parser("study", help="run a parameter study of the silo (a list of runs, one table, figures)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Run one of the silo parameter studies: one run per value of the varied key, each "
+                                   "in DIR/<run>/, then DIR/<NAME>.csv (headline numbers) and DIR/<NAME>_*.png.",
+                       epilog=f"studies:\n{listing}")
+    p.add_argument("name", metavar="NAME", help=f"the study: {', '.join(STUDIES)}")
+    p.add_argument("--case", metavar="CASE", default=None,
+                   help="base case (built-in name or .toml path; default: the study's base case, listed below)")
+    p.add_argument("--out", metavar="DIR", type=Path, default=None,
+                   help="output directory (default: results/study-<NAME>)")
+    p.add_argument("--values", metavar="V1,V2,...", default=None,
+                   help="values of the varied key instead of the study's (in the key's own unit)")
+    _add_set(p)
+
+    p = sub.add_parser("report", help="recompute a finished silo run's discharge results and figures from its files",
+                       description="Re-derive the stagnant fractions, flow pattern, bottom pressure rise and the "
+                                   "marker, trajectory, velocity-field and 3-D figures of a silo run directory from "
+                                   "its markers.csv, wall_pressure.csv and field snapshots; merges them into its "
+                                   "summary.json. Serial.")
+    p.add_argument("rundir", metavar="DIR", type=Path, help="a silo run directory (written by `run`)")
 
     sub.add_parser("cases", help="list the built-in cases")
     sub.add_parser("keys", help="print the case-file schema as a Markdown table")
@@ -151,7 +175,30 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "check": cmd_check, "cases": cmd_cases, "keys": cmd_keys}
+def cmd_study(args: argparse.Namespace) -> int:
+    from dolfinx_pfem.studies import parse_values, plan, run_study
+
+    values = parse_values(args.values)
+    plan(args.name, args.case, args.overrides, values)  # all validation before MPI, DOLFINx or any output
+    result = run_study(args.name, args.case, args.out, args.overrides, values, echo=_env_rank() == 0)
+    if _env_rank() == 0:
+        print(f"results: {result['outdir']}/")
+        print(f"table: {result['table']}")
+        print(f"figures: {result['figures']}")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from dolfinx_pfem.scenes.silo_report import rereport
+
+    summary = rereport(args.rundir)
+    print(f"{args.rundir}: {summary['flow_pattern']}; stagnant fraction per layer "
+          + ", ".join(f"{f:.2f}" if f is not None else "nan" for f in summary["stagnant_fraction"]))
+    print(f"figures: {summary['figures']}")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "study": cmd_study, "report": cmd_report, "check": cmd_check, "cases": cmd_cases, "keys": cmd_keys}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

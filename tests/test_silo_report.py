@@ -61,3 +61,10 @@ def test_bottom_pressure_rise_compares_the_opening_with_the_discharge():
     rise = silo_report.bottom_pressure_rise(table, opening_time=0.5, fill_height=6.0)
     assert rise["bottom_wall_pressure_rise_rel"] == pytest.approx(0.5)
     assert rise["bottom_wall_material_pressure_max_time_s"] == 1.0
+
+
+def test_report_refuses_a_directory_that_is_not_a_run(tmp_path, capsys):
+    from dolfinx_pfem import cli
+
+    assert cli.main(["report", str(tmp_path)]) == 2
+    assert "no case.toml" in capsys.readouterr().err

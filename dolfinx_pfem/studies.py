@@ -1,0 +1,615 @@
+"""Parameter studies of the silo (paper Figs. 5, 6, 9): one case key varied over a list, one run per value.
+
+``dolfinx-pfem study NAME [--case CASE] [--out DIR] [--set k=v ...] [--values v1,v2,...]`` runs the study's
+cases sequentially, in-process through :func:`dolfinx_pfem.scenes.run`, each into its own subdirectory of DIR
+(default ``results/study-<name>``) with its resolved ``case.toml``, then writes the headline table
+``<name>.csv`` and combined PNG figures into DIR (rank 0 only; the runs themselves are collective).
+
+Studies (:data:`STUDIES`):
+
+- ``silo-friction``: b1 = `[material] friction` with a discharge (Figs. 5, 6): flow rate, Beverloo band,
+  stagnant fraction per marker level; marker lines side by side at the end of each run.
+- ``silo-outlet``: outlet radius 170, 240, 310 mm (`[silo] outlet_diameter` = 2R) with a discharge; the same,
+  plus the flow rate against Beverloo's band over the outlet diameter.
+- ``silo-hydrostatic`` (Fig. 9a): smooth wall (μ = 0), b1 = :data:`HYDROSTATIC_B1` (the paper's b1 = 0 does not
+  run, see there), bulk modulus κ swept, confinement only: the wall pressure against the hydrostatic
+  ρ g (H − z), H the settled fill height.
+- ``silo-wall-pressure`` (Fig. 9b): b1 = 0.2-1.15 with the case's wall friction (b1 ≤ 0.1 fails with an inverted
+  element at μ = 0.6), confinement only: wall pressure profiles against Janssen's law with the measured K.
+
+Rules: every case is loaded and validated before anything is written (bad input: ConfigError, nothing left
+behind); ``--set`` applies to every run after the study's fixed settings, but may not name the varied key (nor
+`[time] end` in a confinement study, which the study sets to the outlet opening time). A run that fails
+numerically leaves a row with its status and the study goes on; the study then fails (exit 1) at the end.
+
+This module imports only the standard library at load time (the CLI lists the studies without MPI); the
+scenes, NumPy and Matplotlib are imported when a study runs.
+"""
+
+from __future__ import annotations
+
+import csv
+import gc
+import json
+import math
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+from dolfinx_pfem.config import case_to_toml, load_case
+from dolfinx_pfem.errors import ConfigError, SimulationError
+
+#: The wall-pressure profile is compared with the hydrostatic line between these shares of the settled height H.
+#: Below 5 % of H (0.32 m in the paper silo) the wall nodes at the floor corner carry a local artefact of the
+#: frictionless wall-floor corner (the corner node sinks a few mm into the floor; its neighbours read 40-60 % of
+#: ρ g H, measured); 5 % of H is also where `confinement.wall_pressure_bottom_pa` is read. Above 95 % of H lie the
+#: free surface's corner nodes.
+HYDROSTATIC_BOTTOM_SHARE = 0.05
+HYDROSTATIC_TOP_SHARE = 0.95
+
+
+@dataclass(frozen=True)
+class Study:
+    """One parameter study: the key varied, its default values, the base case and the stage simulated."""
+
+    name: str
+    key: str                                  # "section.key" varied
+    values: tuple                             # default values of the varied key
+    base: str                                 # default base case
+    stage: str                                # "discharge" or "confinement"
+    column: str                               # headline-table column of the varied value
+    label: Callable[[float], str]             # run subdirectory name
+    description: str
+    fixed: tuple = field(default=())          # overrides the study applies before the user's --set
+    figure_title: str = ""
+
+
+#: b1 of silo-hydrostatic. The paper's b1 = 0 does not run here: with a frictionless wall and floor, the node at
+#: the wall-floor corner slides into the floor and the step fails with an inverted element (measured on the paper
+#: silo, κ = 60 MPa: b1 = 0 at t = 0.03 s, 0.01 at 0.08 s; κ = 6 and 600 MPa: b1 = 0.05 and 0.1 fail too), or, at
+#: b1 = 0.2-0.3, runs on with spurious corner speeds of 10-80 m/s. b1 = 0.5 runs for κ = 6, 60 and 600 MPa (at
+#: 60 and 600 MPa at rest by 0.5 s, the corner node creeping at ~2 m/s; at 6 MPa the fill still rings at 0.5 s).
+#: At b1 = 0.5 the fill behind a smooth wall stays elastic where it can, with K = K0 = ν/(1 − ν) → 1 as κ grows
+#: (ν → 1/2): the hydrostatic limit is approached through κ, not through b1.
+HYDROSTATIC_B1 = 0.5
+
+
+def _fmt_b1(value: float) -> str:
+    return f"b1-{value:.2f}"
+
+
+STUDIES: dict[str, Study] = {s.name: s for s in (
+    Study("silo-friction", "material.friction", (0.70, 0.85, 1.00, 1.15), "silo-study", "discharge", "b1",
+          _fmt_b1, "b1 = material.friction 0.70-1.15 with a discharge: flow rate, stagnant zones (Figs. 5, 6)"),
+    Study("silo-outlet", "silo.outlet_diameter", (0.34, 0.48, 0.62), "silo-study", "discharge",
+          "outlet_diameter_m", lambda d: f"R-{1000 * d / 2:.0f}mm",
+          "outlet radius R = 170, 240, 310 mm with a discharge: flow rate against Beverloo, stagnant zones"),
+    Study("silo-hydrostatic", "material.bulk_modulus", (6e6, 60e6, 600e6), "silo", "confinement", "bulk_modulus_pa",
+          lambda k: f"kappa-{k / 1e6:g}MPa",
+          "b1 = 0.5, smooth wall, bulk modulus 6-600 MPa, confinement only: wall pressure vs rho g (H - z) (Fig. 9a)",
+          fixed=(f"material.friction={HYDROSTATIC_B1!r}", "silo.wall_friction=0.0")),
+    Study("silo-wall-pressure", "material.friction", (0.2, 0.5, 0.7, 1.0, 1.15), "silo", "confinement", "b1",
+          _fmt_b1, "b1 = 0.2-1.15 with the case's wall friction, confinement only: wall pressure vs Janssen "
+                   "(Fig. 9b)"),
+)}
+
+
+def _key_of(item: str) -> str:
+    key = item.partition("=")[0]
+    return ".".join(part.strip() for part in key.split("."))
+
+
+def _literal(value: float) -> str:
+    return repr(float(value))
+
+
+def get_study(name: str) -> Study:
+    """The study called `name`; ConfigError listing the valid names otherwise."""
+    if name not in STUDIES:
+        import difflib
+
+        close = difflib.get_close_matches(name, list(STUDIES), n=1, cutoff=0.6)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ConfigError(f"study {name!r}: no such study{hint} (studies: {', '.join(STUDIES)})")
+    return STUDIES[name]
+
+
+def parse_values(text: str | None) -> tuple | None:
+    """`--values 0.7,0.85` -> (0.7, 0.85); None when not given."""
+    if text is None:
+        return None
+    values = []
+    for part in text.split(","):
+        try:
+            value = float(part)
+        except ValueError:
+            raise ConfigError(f"--values {text!r}: {part.strip()!r} is not a number") from None
+        if not math.isfinite(value):
+            raise ConfigError(f"--values {text!r}: {part.strip()!r} is not a finite number")
+        values.append(value)
+    if not values:
+        raise ConfigError(f"--values {text!r}: give at least one value")
+    return tuple(values)
+
+
+def plan(name: str, base: str | None = None, overrides: Sequence[str] = (), values: Sequence[float] | None = None):
+    """The study's runs as [(label, value, Case)], every case loaded and validated (raises ConfigError)."""
+    study = get_study(name)
+    if isinstance(overrides, str):
+        overrides = [overrides]
+    controlled = {study.key: "the key this study varies"}
+    if study.stage == "confinement":
+        controlled["time.end"] = "set by this confinement-only study to [silo] outlet_open_time"
+    for item in overrides:
+        if _key_of(item) in controlled:
+            raise ConfigError(f"--set {item!r}: {_key_of(item)} is {controlled[_key_of(item)]} "
+                              f"(study {study.name}; use --values to choose its values)"
+                              if _key_of(item) == study.key else
+                              f"--set {item!r}: {_key_of(item)} is {controlled[_key_of(item)]}")
+    values = tuple(study.values if values is None else values)
+    base = base or study.base
+    runs, labels = [], set()
+    for value in values:
+        label = study.label(value)
+        if label in labels:
+            raise ConfigError(f"--values: {study.key} = {value!r} repeats a value (run {label!r})")
+        labels.add(label)
+        items = [*study.fixed, *overrides, f"{study.key}={_literal(value)}"]
+        case = load_case(base, items)
+        if study.stage == "confinement":
+            items.append(f"time.end={_literal(case.silo.outlet_open_time)}")
+        items.append(f'case.name="{study.name}-{label}"')
+        case = load_case(base, items)
+        if case.scene != "silo":
+            raise ConfigError(f"--case {base!r}: study {study.name} needs a silo case, got scene {case.scene!r}")
+        if study.stage == "discharge" and case.time.end <= case.silo.outlet_open_time:
+            raise ConfigError(f"study {study.name} needs a discharge: [time] end = {case.time.end!r} s must exceed "
+                              f"[silo] outlet_open_time = {case.silo.outlet_open_time!r} s")
+        runs.append((label, value, case))
+    return study, runs
+
+
+# --------------------------------------------------------------------------------------
+# Reading a run's tables and headline numbers
+# --------------------------------------------------------------------------------------
+def _read_columns(path: Path):
+    import numpy as np
+
+    with open(path, newline="") as handle:
+        rows = list(csv.reader(handle))
+    header, body = rows[0], rows[1:]
+    data = np.array([[float(v) if v not in ("", "nan", "None") else np.nan for v in row] for row in body],
+                    dtype=float).reshape(-1, len(header))
+    return {name: data[:, k] for k, name in enumerate(header)}
+
+
+def last_wall_profile(outdir: Path):
+    """(heights m, wall pressure Pa, material pressure Pa) of the last output time of `wall_pressure.csv`."""
+    import numpy as np
+
+    table = _read_columns(Path(outdir) / "wall_pressure.csv")
+    last = table["time_s"] == np.nanmax(table["time_s"])
+    order = np.argsort(table["height_m"][last])
+    return (table["height_m"][last][order], table["wall_pressure_pa"][last][order],
+            table["material_pressure_pa"][last][order])
+
+
+def marker_lines(outdir: Path):
+    """Marker positions of the first and last output times of `markers.csv`: two arrays (levels, per level, 2)
+    (NaN for markers that have left), and the discharged volume at the last time."""
+    import numpy as np
+
+    table = _read_columns(Path(outdir) / "markers.csv")
+    times = np.unique(table["time_s"])
+    levels = int(np.nanmax(table["level"])) + 1
+    per_level = int(np.nanmax(table["index"])) + 1
+
+    def block(t):
+        rows = table["time_s"] == t
+        out = np.full((levels, per_level, 2), np.nan)
+        out[table["level"][rows].astype(int), table["index"][rows].astype(int)] = \
+            np.stack([table["x_m"][rows], table["y_m"][rows]], axis=1)
+        return out
+
+    last = table["time_s"] == times[-1]
+    return block(times[0]), block(times[-1]), float(table["discharged_volume_m3"][last][0])
+
+
+def hydrostatic_deviation(z, pressure, rho_g: float, height: float, bottom_share: float = HYDROSTATIC_BOTTOM_SHARE,
+                          top_share: float = HYDROSTATIC_TOP_SHARE):
+    """Deviation of a wall-pressure profile from the hydrostatic ρ g (H − z), relative to ρ g H (the hydrostatic
+    pressure at the floor), over the wall nodes between `bottom_share`·H and `top_share`·H: (RMS, max |·|);
+    NaN without such nodes."""
+    import numpy as np
+
+    z, pressure = np.asarray(z, dtype=float), np.asarray(pressure, dtype=float)
+    keep = np.isfinite(pressure) & (z > bottom_share * height) & (z < top_share * height)
+    if not keep.any() or height <= 0:
+        return float("nan"), float("nan")
+    dev = (pressure[keep] - rho_g * np.clip(height - z[keep], 0.0, None)) / (rho_g * height)
+    return float(np.sqrt(np.mean(dev**2))), float(np.max(np.abs(dev)))
+
+
+def _nan_list(values, count: int) -> list:
+    if not isinstance(values, (list, tuple)) or len(values) != count:
+        return [float("nan")] * count
+    return [float("nan") if v is None else float(v) for v in values]
+
+
+def _get(mapping, *keys):
+    for key in keys:
+        if not isinstance(mapping, dict) or mapping.get(key) is None:
+            return float("nan")
+        mapping = mapping[key]
+    return mapping
+
+
+def level_count(case) -> int:
+    return len(case.output.marker_heights) if case.output.marker_heights else case.output.markers
+
+
+def headline(study: Study, value: float, case, summary: dict | None, outdir: Path, status: str) -> dict:
+    """One row of the study's table from a run's summary and files (rank 0)."""
+    import numpy as np
+
+    summary = summary or {}
+    row = {study.column: value}
+    if study.name == "silo-outlet":
+        row = {"outlet_radius_mm": 1000 * value / 2, **row}
+    confinement = summary.get("confinement") or {}
+    if study.stage == "discharge":
+        levels = level_count(case)
+        low, high = (summary.get("beverloo_band_m3_s") or [float("nan")] * 2)[:2]
+        fractions = _nan_list(summary.get("stagnant_fraction"), levels)
+        finite = [f for f in fractions if math.isfinite(f)]
+        row.update({"volume_flow_rate_m3_s": _get(summary, "volume_flow_rate_m3_s"),
+                    "mass_flow_rate_kg_s": _get(summary, "mass_flow_rate_kg_s"),
+                    "beverloo_low_m3_s": low, "beverloo_high_m3_s": high,
+                    "max_velocity_m_s": _get(summary, "max_velocity_m_s"),
+                    "discharged_volume_m3": _get(summary, "discharged_volume_m3")})
+        row.update({f"stagnant_fraction_L{k + 1}": f for k, f in enumerate(fractions)})
+        row["mean_stagnant_fraction"] = float(np.mean(finite)) if len(finite) == levels and levels else float("nan")
+        row["bottom_wall_pressure_rise_rel"] = _get(summary, "bottom_wall_pressure_rise_rel")
+        row["lateral_pressure_ratio"] = _get(confinement, "lateral_pressure_ratio")
+    else:
+        rho_g = case.material.density * case.gravity
+        height = _get(confinement, "settled_height_m")
+        try:
+            z, wall, _ = last_wall_profile(outdir)
+        except (OSError, KeyError, ValueError, IndexError):
+            z = wall = np.empty(0)
+        row["lateral_pressure_ratio"] = _get(confinement, "lateral_pressure_ratio")
+        row["settled_height_m"] = height
+        row["wall_pressure_bottom_pa"] = _get(confinement, "wall_pressure_bottom_pa")
+        row["max_wall_pressure_pa"] = float(np.nanmax(wall)) if wall.size else float("nan")
+        if study.name == "silo-hydrostatic":
+            rms, worst = hydrostatic_deviation(z, wall, rho_g, height) if wall.size else (float("nan"),) * 2
+            row["hydrostatic_floor_pressure_pa"] = rho_g * height
+            row["hydrostatic_rms_dev_rel"] = rms
+            row["hydrostatic_max_dev_rel"] = worst
+        row["janssen_rms_dev_rel"] = _get(confinement, "wall_pressure_rms_dev_rel")
+        row["bottom_force_over_weight"] = _get(confinement, "bottom_force_over_weight")
+        row["wall_force_over_weight"] = _get(confinement, "wall_force_over_weight")
+    row["wall_time_s"] = _get(summary, "wall_time_s")
+    row["steps"] = summary.get("steps", "")
+    row["nodes"] = summary.get("nodes", "")
+    row["status"] = status
+    return row
+
+
+def write_table(path: Path, rows: list[dict]) -> None:
+    columns = []
+    for row in rows:
+        columns += [c for c in row if c not in columns]
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(columns)
+        for row in rows:
+            writer.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in (row.get(c, "") for c in columns)])
+
+
+# --------------------------------------------------------------------------------------
+# Running
+# --------------------------------------------------------------------------------------
+def run_study(name: str, base: str | None = None, outdir: Path | None = None, overrides: Sequence[str] = (),
+              values: Sequence[float] | None = None, echo: bool = True) -> dict:
+    """Run a study (collective); returns {"table", "figures", "rows", "failed", "outdir"} (rows on rank 0).
+
+    Raises ConfigError before anything is written for bad input, SimulationError at the end when a run failed
+    numerically (after the table and the figures of the others are written).
+    """
+    study, runs = plan(name, base, overrides, values)
+    outdir = Path(outdir) if outdir is not None else Path("results") / f"study-{study.name}"
+    if outdir.exists() and not outdir.is_dir():
+        raise ConfigError(f"--out {str(outdir)!r}: exists and is not a directory")
+
+    from mpi4py import MPI  # lazily: listing the studies must not need MPI or DOLFINx
+
+    from dolfinx_pfem import scenes
+
+    comm = MPI.COMM_WORLD
+    for _, _, case in runs:
+        scenes.validate(case)
+
+    created, error = False, None
+    if comm.rank == 0:
+        created = not outdir.exists()
+        try:
+            for label, _, case in runs:
+                (outdir / label).mkdir(parents=True, exist_ok=True)
+                (outdir / label / "case.toml").write_text(case_to_toml(case), encoding="utf-8")
+        except OSError as exc:
+            if created:
+                shutil.rmtree(outdir, ignore_errors=True)
+            error = f"--out {str(outdir)!r}: cannot write ({exc.strerror or exc})"
+    error = comm.bcast(error, root=0)
+    if error is not None:
+        raise ConfigError(error)
+    comm.Barrier()
+
+    rows, failed, results = [], [], []
+    for number, (label, value, case) in enumerate(runs, start=1):
+        rundir = outdir / label
+        if comm.rank == 0 and echo:
+            print(f"study {study.name} [{number}/{len(runs)}]: {study.key} = {value:g} -> {rundir}/", flush=True)
+        summary, status = None, "ok"
+        try:
+            summary = scenes.run(case, rundir)
+        except SimulationError as exc:
+            status = f"failed: {exc}"
+            failed.append(f"{label}: {exc}")
+        except ConfigError:
+            if comm.rank == 0 and created:
+                shutil.rmtree(outdir, ignore_errors=True)
+            raise
+        gc.collect()  # PETSc/DOLFINx destructors are collective: run them on all ranks together
+        comm.Barrier()
+        if comm.rank == 0:
+            if summary is not None and summary.get("stopped_because"):
+                status = f"ok: {summary['stopped_because']}"
+            try:
+                row = headline(study, value, case, summary, rundir, status)
+            except Exception as exc:  # noqa: BLE001 - rank 0 alone must not die while the others go on
+                row = {study.column: value, "status": f"{status}; headline failed: {exc!r}"}
+            rows.append(row)
+            results.append((label, value, case, summary, rundir))
+            if echo:
+                print(f"  {label}: " + ", ".join(f"{k} = {row[k]:.4g}" for k in _ECHO if isinstance(row.get(k), float))
+                      + f" ({status})", flush=True)
+            write_table(outdir / f"{study.name}.csv", rows)   # after every run: a long study keeps its rows
+
+    figures, error = [], None
+    if comm.rank == 0:
+        (outdir / f"{study.name}.json").write_text(json.dumps(
+            {"study": study.name, "varied": study.key, "base": base or study.base, "overrides": list(overrides),
+             "rows": [{k: _json_value(v) for k, v in row.items()} for row in rows]}, indent=2) + "\n",
+            encoding="utf-8")
+        try:
+            figures = study_figures(study, outdir, results)
+        except Exception as exc:  # noqa: BLE001 - re-raised below, after the other ranks have heard of it
+            error = exc
+    figures, failure = comm.bcast((figures, None if error is None else repr(error)), root=0)
+    if error is not None:
+        raise error
+    if failure is not None:
+        raise RuntimeError(f"study {study.name}: the figures failed on rank 0: {failure}")
+    result = {"outdir": outdir, "table": outdir / f"{study.name}.csv", "figures": figures, "rows": rows,
+              "failed": comm.bcast(failed, root=0)}
+    if result["failed"]:
+        raise SimulationError(f"study {study.name}: {len(result['failed'])} of {len(runs)} runs failed "
+                              f"(the table {result['table']} has their status): " + "; ".join(result["failed"]))
+    return result
+
+
+def _json_value(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+_ECHO = ("volume_flow_rate_m3_s", "mean_stagnant_fraction", "lateral_pressure_ratio", "max_wall_pressure_pa",
+         "hydrostatic_rms_dev_rel", "janssen_rms_dev_rel", "wall_time_s")
+
+
+# --------------------------------------------------------------------------------------
+# Figures (rank 0, Matplotlib Agg)
+# --------------------------------------------------------------------------------------
+def _value_text(study: Study, value: float) -> str:
+    if study.key == "material.friction":
+        return f"b1 = {value:g}"
+    if study.key == "silo.outlet_diameter":
+        return f"R = {1000 * value / 2:.0f} mm"
+    if study.key == "material.bulk_modulus":
+        return f"κ = {value / 1e6:g} MPa"
+    return f"{study.key} = {value:g}"
+
+
+def study_figures(study: Study, outdir: Path, results) -> list[str]:
+    """The study's combined figures; returns the written file names (relative to `outdir`)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    done = [r for r in results if r[3] is not None]
+    if not done:
+        return []
+    if study.stage == "discharge":
+        return [_markers_figure(study, outdir, done), _stagnant_figure(study, outdir, done),
+                _flow_rate_figure(study, outdir, done)]
+    return [_wall_profiles_figure(study, outdir, done)]
+
+
+def _outline(ax, case):
+    radius, outlet = 0.5 * case.silo.diameter, 0.5 * case.silo.outlet_diameter
+    top = 1.1 * case.silo.fill_height
+    ax.plot([radius, radius], [0.0, top], "k-", lw=2)
+    ax.plot([outlet, radius], [0.0, 0.0], "k-", lw=3)
+    ax.plot([0.0, 0.0], [0.0, top], "k-.", lw=0.6)
+
+
+def _markers_figure(study, outdir, done) -> str:
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    silo = done[0][2].silo
+    panel = max(1.3, 5.0 * (1.1 * 0.5 * silo.diameter) / (1.15 * silo.fill_height) + 0.35)  # equal-aspect panels
+    fig, axes = plt.subplots(1, len(done), figsize=(panel * len(done) + 1.0, 5.6), sharey=True, squeeze=False)
+    for ax, (label, value, case, summary, rundir) in zip(axes[0], done):
+        first, last, volume = marker_lines(rundir)
+        for k in range(first.shape[0]):
+            ax.axhline(np.nanmean(first[k, :, 1]), color="0.6", lw=0.6, ls=":")
+        for line in last:
+            ax.plot(line[:, 0], line[:, 1], "b-", lw=1.1)
+        _outline(ax, case)
+        ax.set_xlim(-0.05, 0.5 * case.silo.diameter * 1.05)
+        ax.set_ylim(-0.05 * case.silo.fill_height, 1.1 * case.silo.fill_height)
+        ax.set_aspect("equal")
+        ax.set_title(f"{_value_text(study, value)}\n{volume:.3g} m³ out", fontsize=9)
+        ax.set_xlabel("r [m]" if case.model == "axisymmetric" else "x [m]")
+    axes[0][0].set_ylabel("height [m]")
+    fig.suptitle(f"{study.name}: marker layers at the end of each run (dotted: initial levels)", fontsize=10)
+    fig.tight_layout()
+    name = f"{study.name}_markers.png"
+    fig.savefig(outdir / name, dpi=130)
+    plt.close(fig)
+    return name
+
+
+def _level_heights(case, summary) -> list[float]:
+    heights = summary.get("marker_heights_m") if summary else None
+    if isinstance(heights, list) and len(heights) == level_count(case):
+        return [float(h) for h in heights]
+    from dolfinx_pfem.scenes.silo import marker_levels
+
+    return marker_levels(case)
+
+
+def _stagnant_figure(study, outdir, done) -> str:
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 5))
+    colours = plt.cm.viridis(np.linspace(0.0, 0.85, len(done)))
+    means = []
+    for colour, (label, value, case, summary, rundir) in zip(colours, done):
+        fractions = _nan_list(summary.get("stagnant_fraction"), level_count(case))
+        left.plot(fractions, _level_heights(case, summary), "o-", color=colour, label=_value_text(study, value))
+        finite = [f for f in fractions if math.isfinite(f)]
+        means.append(float(np.mean(finite)) if len(finite) == len(fractions) and finite else float("nan"))
+    left.set_xlim(-0.02, 1.02)
+    left.set_xlabel("stagnant fraction of the marker level (area-weighted)")
+    left.set_ylabel("initial height of the level [m]")
+    left.grid(alpha=0.3)
+    left.legend(fontsize=8)
+    x = [_x_value(study, value) for _, value, *_ in done]
+    right.plot(x, means, "ks-")
+    right.set_xlabel(_x_label(study))
+    right.set_ylabel("mean stagnant fraction over the levels")
+    right.set_ylim(-0.02, 1.02)
+    right.grid(alpha=0.3)
+    fig.suptitle(f"{study.name}: stagnant fraction at the end of the run (0 = all moved, 1 = none moved)",
+                 fontsize=10)
+    fig.tight_layout()
+    name = f"{study.name}_stagnant.png"
+    fig.savefig(outdir / name, dpi=130)
+    plt.close(fig)
+    return name
+
+
+def _x_value(study, value):
+    return 1000 * value / 2 if study.key == "silo.outlet_diameter" else value
+
+
+def _x_label(study):
+    return {"material.friction": "b1 (material.friction)", "silo.outlet_diameter": "outlet radius R [mm]",
+            "material.bulk_modulus": "bulk modulus κ [Pa]"}.get(study.key, study.key)
+
+
+def _flow_rate_figure(study, outdir, done) -> str:
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from dolfinx_pfem.scenes.silo import beverloo_band
+
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    rates = [_get(summary, "volume_flow_rate_m3_s") for _, _, _, summary, _ in done]
+    case0 = done[0][2]
+    axisymmetric = case0.model == "axisymmetric"
+    if study.key == "silo.outlet_diameter":
+        diameters = np.array([value for _, value, *_ in done])
+        grid = np.linspace(0.8 * diameters.min(), 1.2 * diameters.max(), 60)
+        band = np.array([beverloo_band(d, case0.gravity, axisymmetric) for d in grid])
+        ax.fill_between(grid, band[:, 0], band[:, 1], color="0.82", label="Beverloo band (C 0.45-0.65, k 0-1.5)")
+        ax.plot(diameters, rates, "bo-", label="PFEM (steady rate)")
+        ax.set_xlabel("outlet diameter D_o = 2R [m]")
+    else:
+        x = [value for _, value, *_ in done]
+        lows = [c.silo.outlet_diameter for _, _, c, _, _ in done]
+        low, high = beverloo_band(lows[0], case0.gravity, axisymmetric)
+        ax.axhspan(low, high, color="0.82", label=f"Beverloo band, D_o = {lows[0]:g} m")
+        ax.plot(x, rates, "bo-", label="PFEM (steady rate)")
+        ax.set_xlabel(_x_label(study))
+    ax.set_ylabel("volume flow rate [m³/s]")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{study.name}: discharge flow rate", fontsize=10)
+    fig.tight_layout()
+    name = f"{study.name}_flow_rate.png"
+    fig.savefig(outdir / name, dpi=130)
+    plt.close(fig)
+    return name
+
+
+def _wall_profiles_figure(study, outdir, done) -> str:
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from dolfinx_pfem.scenes.silo import janssen_wall_pressure
+
+    fig, ax = plt.subplots(figsize=(6.5, 6.5))
+    colours = plt.cm.viridis(np.linspace(0.0, 0.85, len(done)))
+    top = 0.0
+    for colour, (label, value, case, summary, rundir) in zip(colours, done):
+        confinement = summary.get("confinement") or {}
+        height = _get(confinement, "settled_height_m")
+        z, wall, _ = last_wall_profile(rundir)
+        rho_g = case.material.density * case.gravity
+        top = max(top, height if math.isfinite(height) else case.silo.fill_height)
+        if study.name == "silo-hydrostatic":
+            rms, _ = hydrostatic_deviation(z, wall, rho_g, height)
+            ax.plot(wall / 1e3, z, ".-", color=colour, ms=3,
+                    label=f"{_value_text(study, value)}: RMS dev. {100 * rms:.2g} % of ρgH")
+            ax.plot(rho_g * np.clip(height - z, 0.0, None) / 1e3, z, ":", color=colour, lw=1)
+        else:
+            K = _get(confinement, "lateral_pressure_ratio")
+            mu = case.silo.wall_friction
+            hydraulic_radius = _get(confinement, "hydraulic_radius_m")
+            ax.plot(wall / 1e3, z, ".-", color=colour, ms=3, label=f"{_value_text(study, value)} (K = {K:.2f})")
+            if all(math.isfinite(v) for v in (K, hydraulic_radius, height)):
+                depth = np.linspace(0.0, height, 100)
+                ax.plot(janssen_wall_pressure(depth, rho_g, K, mu, hydraulic_radius) / 1e3, height - depth, "--",
+                        color=colour, lw=1)
+    if study.name == "silo-hydrostatic":
+        ax.plot([], [], "k:", lw=1, label="hydrostatic ρ g (H − z), H settled (per run)")
+        ax.axhspan(0.0, HYDROSTATIC_BOTTOM_SHARE * top, color="0.9", zorder=0,
+                   label=f"not compared (z < {HYDROSTATIC_BOTTOM_SHARE:g} H: floor corner)")
+        case0 = done[0][2]
+        title = (f"{study.name}: wall pressure, b1 = {case0.material.friction:g}, "
+                 f"μ_wall = {case0.silo.wall_friction:g}, end of confinement")
+    else:
+        mu = done[0][2].silo.wall_friction
+        ax.plot([], [], "k--", lw=1, label=f"Janssen with the measured K, μ_wall = {mu:g}")
+        title = f"{study.name}: wall pressure at the end of confinement"
+    ax.set_xlabel("wall pressure (contact) [kPa]")
+    ax.set_ylabel("height z [m]")
+    ax.set_ylim(0, 1.05 * top)
+    ax.set_xlim(left=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    name = f"{study.name}_wall_pressure.png"
+    fig.savefig(outdir / name, dpi=130)
+    plt.close(fig)
+    return name

@@ -1,0 +1,145 @@
+"""`dolfinx-pfem study NAME`: the silo parameter studies (paper Figs. 5, 6, 9).
+
+Bad input is refused before anything runs (exit 2): an unknown study, a `--set` of the key the study varies. One
+real mini-study — silo-hydrostatic on a tiny silo with two bulk moduli — checks the table, the figure and the
+physics: with a smooth wall the elastic fill's wall pressure is K0 ρ g (H − z), K0 = ν/(1 − ν), which tends to
+the hydrostatic ρ g (H − z) as κ grows (ν → 1/2): κ = 60 MPa (ν 0.44, K0 0.80) deviates by ~11 % of ρ g H,
+κ = 600 MPa (ν 0.494, K0 0.98) by ~2 %. Runs serially and under `mpirun -n 2` (the mini-study is collective).
+"""
+
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from dolfinx_pfem import cli, studies
+from dolfinx_pfem.errors import ConfigError
+
+# A 1 m × 1 m fill filled over 0.15 s, at rest at 0.3 s (as in test_silo_scene.py). b1 = 1 (the study's 0.5 suits
+# the paper silo's mesh, see studies.HYDROSTATIC_B1; on this 50 mm mesh it does not settle: K 0.94 and 1.13 at
+# 0.3 s, measured): the fill stays elastic behind the smooth wall, at rest (kinetic energy 2e-3 J).
+TINY = ["silo.diameter=1.0", "silo.fill_height=1.0", "silo.outlet_diameter=0.2", "silo.outlet_edge_radius=0.01",
+        "silo.fill_time=0.15", "silo.outlet_open_time=0.3", "mesh.size=0.1", "mesh.fine_size=0.05",
+        "output.every=0.1", "output.fields=false", "material.friction=1.0"]
+
+
+def _sets(items):
+    return [arg for item in items for arg in ("--set", item)]
+
+
+def test_unknown_study_exits_2_listing_the_studies(capsys, tmp_path):
+    status = cli.main(["study", "silo-frictoin", "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert status == 2
+    assert not (tmp_path / "x").exists()
+    if cli._env_rank() == 0:                      # under mpirun the error is printed once, by rank 0
+        assert err.startswith("error: study 'silo-frictoin'") and "silo-wall-pressure" in err
+
+
+def test_unknown_study_message_names_the_valid_ones():
+    with pytest.raises(ConfigError) as info:
+        studies.get_study("silo-frictoin")
+    message = str(info.value)
+    assert "did you mean 'silo-friction'" in message
+    for name in studies.STUDIES:
+        assert name in message
+
+
+@pytest.mark.parametrize("name", list(studies.STUDIES))
+def test_a_set_of_the_varied_key_is_refused(name, tmp_path):
+    key = studies.STUDIES[name].key
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        studies.plan(name, overrides=[f" {key} = 0.5"])
+    assert cli.main(["study", name, "--out", str(tmp_path / "x"), "--set", f"{key}=0.5"]) == 2
+    assert not (tmp_path / "x").exists()
+
+
+def test_confinement_studies_stop_at_the_opening_and_refuse_time_end():
+    study, runs = studies.plan("silo-wall-pressure", overrides=["silo.outlet_open_time=0.4"])
+    assert [value for _, value, _ in runs] == list(study.values)
+    assert all(case.time.end == 0.4 and case.material.friction == value for _, value, case in runs)
+    assert runs[0][2].name == "silo-wall-pressure-b1-0.20"
+    with pytest.raises(ConfigError, match=r"time\.end"):
+        studies.plan("silo-hydrostatic", overrides=["time.end=2"])
+
+
+def test_study_settings_then_overrides_then_the_varied_value():
+    _, runs = studies.plan("silo-hydrostatic", overrides=["material.friction=0.7", "mesh.size=0.2"],
+                           values=[1e7, 1e8])
+    assert [case.material.bulk_modulus for _, _, case in runs] == [1e7, 1e8]
+    assert all(case.silo.wall_friction == 0.0 for _, _, case in runs)          # the study's fixed setting
+    assert all(case.material.friction == 0.7 and case.mesh.size == 0.2 for _, _, case in runs)   # --set wins
+    _, runs = studies.plan("silo-outlet")
+    assert [label for label, _, _ in runs] == ["R-170mm", "R-240mm", "R-310mm"]
+    assert runs[0][2].silo.outlet_diameter == 0.34 and runs[0][2].silo.discharge_volume is not None
+    with pytest.raises(ConfigError, match="repeats"):
+        studies.plan("silo-outlet", values=[0.34, 0.34])
+    with pytest.raises(ConfigError, match="outlet_diameter"):
+        studies.plan("silo-outlet", values=[5.0])          # the case's own validation applies to every run
+    with pytest.raises(ConfigError, match="not a number"):
+        studies.parse_values("0.3,big")
+
+
+def test_hydrostatic_deviation():
+    z = np.linspace(0.0, 2.0, 21)
+    rho_g, height = 2e4, 2.0
+    exact = rho_g * (height - z)
+    assert studies.hydrostatic_deviation(z, exact, rho_g, height) == pytest.approx((0.0, 0.0), abs=1e-15)
+    rms, worst = studies.hydrostatic_deviation(z, 0.9 * exact, rho_g, height)
+    kept = (z > studies.HYDROSTATIC_BOTTOM_SHARE * height) & (z < studies.HYDROSTATIC_TOP_SHARE * height)
+    assert worst == pytest.approx(0.1 * (1 - z[kept][0] / height))     # the lowest node compared: 0.2 m
+    assert rms == pytest.approx(np.sqrt(np.mean((0.1 * (1 - z[kept] / height)) ** 2)))
+
+
+def test_mini_hydrostatic_study(shared_tmp, capsys):
+    out = shared_tmp / "study"
+    status = cli.main(["study", "silo-hydrostatic", "--case", "silo-quick", "--out", str(out),
+                       "--values", "60e6,600e6", *_sets(TINY)])
+    assert status == 0
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.rank != 0:
+        return
+    for name in ("silo-hydrostatic.csv", "silo-hydrostatic.json", "silo-hydrostatic_wall_pressure.png",
+                 "kappa-60MPa/case.toml", "kappa-60MPa/summary.json", "kappa-600MPa/wall_pressure.csv"):
+        assert (out / name).exists(), name
+    with open(out / "silo-hydrostatic.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [float(r["bulk_modulus_pa"]) for r in rows] == [60e6, 600e6]
+    assert all(r["status"].startswith("ok") for r in rows)
+    soft, stiff = (float(r["hydrostatic_rms_dev_rel"]) for r in rows)
+    assert math.isfinite(soft) and math.isfinite(stiff)
+    # K0 = ν/(1 − ν): 0.80 at 60 MPa, 0.98 at 600 MPa (G = 7 MPa). Measured RMS deviation 10.9 % and 1.7 % of
+    # ρgH (K 0.82 and 1.00); the bound 5 % leaves room for the corner and the mesh.
+    assert stiff < soft
+    assert stiff < 0.05
+    K = [float(r["lateral_pressure_ratio"]) for r in rows]
+    assert K[0] < K[1] and K[1] > 0.9
+
+
+def test_mini_friction_study_with_a_discharge(shared_tmp):
+    """Two b1 on the tiny silo with a 0.3 s discharge: one row per run with the flow rate, the Beverloo band and a
+    stagnant fraction per marker level, and the three combined figures."""
+    out = shared_tmp / "friction"
+    # TINY without its b1 (the study varies it), the discharge set-up of test_silo_scene.py, three marker levels.
+    result = studies.run_study("silo-friction", "silo-quick", out, values=[0.85, 1.0], echo=False, overrides=[
+        *TINY[:-1], "silo.outlet_diameter=0.24", "mesh.fine_size=0.04", "time.end=0.6", "output.markers=3",
+        "output.every=0.05", "output.figures=false"])
+    assert result["figures"] == ["silo-friction_markers.png", "silo-friction_stagnant.png",
+                                 "silo-friction_flow_rate.png"]
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.rank != 0:
+        return
+    for name in result["figures"] + ["silo-friction.csv", "b1-0.85/markers.csv", "b1-1.00/case.toml"]:
+        assert (out / name).exists(), name
+    with open(out / "silo-friction.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [float(r["b1"]) for r in rows] == [0.85, 1.0]
+    for row in rows:
+        assert float(row["volume_flow_rate_m3_s"]) > 0 and float(row["discharged_volume_m3"]) > 0
+        assert float(row["beverloo_low_m3_s"]) < float(row["beverloo_high_m3_s"])
+        fractions = [float(row[f"stagnant_fraction_L{k}"]) for k in (1, 2, 3)]
+        assert all(0.0 <= f <= 1.0 for f in fractions), fractions
+        assert float(row["mean_stagnant_fraction"]) == pytest.approx(np.mean(fractions), abs=1e-5)
