@@ -13,7 +13,7 @@
 
 Each run is a clean child process: this script re-invokes itself with `--child`, which runs the CLI's
 `dolfinx-pfem run ...` in-process with two hooks: the step timings of every mesh are summed as its step is
-destroyed (at each remesh and at the end), because a silo summary's `timings.step` holds the last mesh's
+destroyed (at each remesh and at the end), because a silo summary written before the fix of 2026-12-13 held the last mesh's
 steps only; and each remesh's phases (gather, geometric remesh and its own split, transfer, distribute,
 build, load) are summed, where the summary keeps only their total. The child's peak RSS is its own
 `ru_maxrss` (from `wait4`). Run outputs go to `--workdir` (tqdm progress into `run.log` there).

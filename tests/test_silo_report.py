@@ -63,6 +63,7 @@ def test_bottom_pressure_rise_compares_the_opening_with_the_discharge():
     assert rise["bottom_wall_material_pressure_max_time_s"] == 1.0
 
 
+@pytest.mark.serial        # under mpirun only rank 0 prints the error
 def test_report_refuses_a_directory_that_is_not_a_run(tmp_path, capsys):
     from dolfinx_pfem import cli
 
