@@ -173,22 +173,13 @@ def plan(name: str, base: str | None = None, overrides: Sequence[str] = (), valu
 # --------------------------------------------------------------------------------------
 # Reading a run's tables and headline numbers
 # --------------------------------------------------------------------------------------
-def _read_columns(path: Path):
-    import numpy as np
-
-    with open(path, newline="") as handle:
-        rows = list(csv.reader(handle))
-    header, body = rows[0], rows[1:]
-    data = np.array([[float(v) if v not in ("", "nan", "None") else np.nan for v in row] for row in body],
-                    dtype=float).reshape(-1, len(header))
-    return {name: data[:, k] for k, name in enumerate(header)}
-
-
 def last_wall_profile(outdir: Path):
     """(heights m, wall pressure Pa, material pressure Pa) of the last output time of `wall_pressure.csv`."""
     import numpy as np
 
-    table = _read_columns(Path(outdir) / "wall_pressure.csv")
+    from dolfinx_pfem.scenes.silo_report import read_table
+
+    table = read_table(Path(outdir) / "wall_pressure.csv")
     last = table["time_s"] == np.nanmax(table["time_s"])
     order = np.argsort(table["height_m"][last])
     return (table["height_m"][last][order], table["wall_pressure_pa"][last][order],
@@ -198,22 +189,10 @@ def last_wall_profile(outdir: Path):
 def marker_lines(outdir: Path):
     """Marker positions of the first and last output times of `markers.csv`: two arrays (levels, per level, 2)
     (NaN for markers that have left), and the discharged volume at the last time."""
-    import numpy as np
+    from dolfinx_pfem.scenes.silo_report import read_markers
 
-    table = _read_columns(Path(outdir) / "markers.csv")
-    times = np.unique(table["time_s"])
-    levels = int(np.nanmax(table["level"])) + 1
-    per_level = int(np.nanmax(table["index"])) + 1
-
-    def block(t):
-        rows = table["time_s"] == t
-        out = np.full((levels, per_level, 2), np.nan)
-        out[table["level"][rows].astype(int), table["index"][rows].astype(int)] = \
-            np.stack([table["x_m"][rows], table["y_m"][rows]], axis=1)
-        return out
-
-    last = table["time_s"] == times[-1]
-    return block(times[0]), block(times[-1]), float(table["discharged_volume_m3"][last][0])
+    _, volumes, positions = read_markers(Path(outdir) / "markers.csv")
+    return positions[0], positions[-1], float(volumes[-1])
 
 
 def hydrostatic_deviation(z, pressure, rho_g: float, height: float, bottom_share: float = HYDROSTATIC_BOTTOM_SHARE,
