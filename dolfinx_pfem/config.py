@@ -185,6 +185,9 @@ class ContactConfig:
     """Contact with rigid tools (Nitsche)."""
 
     penalty: float = param(10.0, unit="1", gt=0, doc="Nitsche parameter γ0 (scaled by E/h)")
+    recovery_speed: float | None = param(None, kind="float", unit="m/s", gt=0,
+                                         doc="largest speed at which a penetration of a tool is pushed back out "
+                                             "(absent: all of it in one step)")
 
 
 @dataclass(frozen=True)

@@ -52,11 +52,17 @@ class ContactState:
         tools: a `tools.ToolSet` (closest tool, signed distance, normal, surface velocity, friction per tool).
         penalty: Nitsche γ0 (dimensionless; γ = γ0 E/h).
         young_modulus: E of the material, Pa (UFL expression, e.g. from the cellwise bulk modulus).
+        recovery_speed: largest speed, m/s, at which a node that has penetrated a tool is pushed back out (None:
+            the whole penetration in one step). The Impl-Ex status lags one step, so a moving tool (a lifter)
+            penetrates nodes that were free; removing that in one step gives them a velocity penetration/Δt, which
+            grows as Δt shrinks and makes the adaptive Δt collapse. Of the penetration at the start of the step,
+            only recovery_speed·Δt is asked back; the tool's own advance over the step is always enforced.
     """
 
-    def __init__(self, msh, tools, penalty: float, young_modulus):
+    def __init__(self, msh, tools, penalty: float, young_modulus, recovery_speed: float | None = None):
         self.msh = msh
         self.tools = tools
+        self.recovery_speed = recovery_speed
         self.Q = fem.FunctionSpace(msh, ("Lagrange", 1))
         self.V = fem.VectorFunctionSpace(msh, ("Lagrange", 1))
         self.q_dof = _node_to_dof(self.Q, msh)
@@ -103,7 +109,11 @@ class ContactState:
         distance = np.minimum(distance, FAR)          # absent tools (an open gate) are at +inf
         c = self.coefficients
         self.closest = index
-        c.gap.x.array[self.q_dof] = distance
+        gap = distance
+        if self.recovery_speed is not None:
+            penetration = np.clip(-self.tools.distance(x, time_end - dt), 0.0, None)
+            gap = distance + penetration - np.minimum(penetration, self.recovery_speed * dt)
+        c.gap.x.array[self.q_dof] = gap
         c.friction.x.array[self.q_dof] = self.tools.friction[index]
         for component in range(2):
             c.normal.x.array[2 * self.v_dof + component] = normal[:, component]
@@ -157,14 +167,18 @@ class ContactState:
             owned_nodes: number of owned geometry nodes.
 
         Returns:
-            ``contact_power`` Σ f·v, ``slip_power`` Σ f·(v − v_tool) (≤ 0: friction dissipation) and ``tool_power``
-            Σ f·v_tool (what the tools put in).
+            ``contact_power`` Σ f·v, ``slip_power`` Σ f·(v − v_tool) (≤ 0: friction dissipation), ``tool_power``
+            Σ f·v_tool (what the tools put in) and, per tool, ``tool_power:NAME`` (the nodes it is closest to).
         """
         tool_velocity = self.coefficients.tool_increment.x.array.reshape(-1, 2)[self.v_dof] / dt
         f, v, w = forces[:owned_nodes], velocity[:owned_nodes], tool_velocity[:owned_nodes]
-        local = np.array([np.sum(f * v), np.sum(f * (v - w)), np.sum(f * w)])
-        contact, slip, tool = self.msh.comm.allreduce(local, op=MPI.SUM)
-        return {"contact_power": float(contact), "slip_power": float(slip), "tool_power": float(tool)}
+        per_node = np.sum(f * w, axis=1)
+        per_tool = np.bincount(self.closest[:owned_nodes], weights=per_node, minlength=len(self.tools.tools))
+        local = np.concatenate([[np.sum(f * v), np.sum(f * (v - w)), per_node.sum()], per_tool])
+        total = self.msh.comm.allreduce(local, op=MPI.SUM)
+        out = {"contact_power": float(total[0]), "slip_power": float(total[1]), "tool_power": float(total[2])}
+        out.update({f"tool_power:{tool.name}": float(value) for tool, value in zip(self.tools.tools, total[3:])})
+        return out
 
     def tool_loads(self, forces: np.ndarray, owned_nodes: int, time: float) -> list[dict]:
         """Force (N) and torque about each tool's centre (N·m) exerted BY THE MATERIAL ON each tool (collective).

@@ -147,12 +147,15 @@ class MixedStep:
         tolerance: Newton tolerance on the residual norm relative to the weight's load vector (implicit).
         tools: rigid tools in frictional Nitsche contact with the whole boundary (`tools.ToolSet`), or None.
         contact_penalty: Nitsche parameter γ0 (γ = γ0 E/h).
+        contact_recovery_speed: largest speed, m/s, at which a penetration is pushed back out (None: all of it
+            in one step); see `contact.ContactState`.
     """
 
     def __init__(self, msh, facet_tags, model: str, material: mat.DruckerPrager, density: float, gravity: float,
                  dirichlet: list[DirichletCondition], petsc_options: dict | None = None, stabilised: bool = True,
                  scheme: str = "implex", integrator: Integrator | None = None, max_iterations: int = 25,
-                 tolerance: float = 1e-6, tools=None, contact_penalty: float = 10.0):
+                 tolerance: float = 1e-6, tools=None, contact_penalty: float = 10.0,
+                 contact_recovery_speed: float | None = None):
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
         self.msh = msh
@@ -265,7 +268,7 @@ class MixedStep:
                                            if self.kinematics.axisymmetric else self.kinematics)
             shear = c.shear_modulus
             young = 9.0 * self.bulk_modulus * shear / (3.0 * self.bulk_modulus + shear)
-            self.contact = ContactState(msh, tools, contact_penalty, young)
+            self.contact = ContactState(msh, tools, contact_penalty, young, contact_recovery_speed)
             residual += contact_residual(weight, msh, increment, pressure, facet_deviatoric, test[0],
                                          self.contact.coefficients, frozen=scheme == "implex")
             self.contact.build_forms(weight, increment, pressure, facet_deviatoric, frozen=scheme == "implex")
@@ -693,6 +696,18 @@ class TimeControl:
         local = np.min(step.cell_size() / np.maximum(speed, 1e-30), initial=np.inf)
         travel_limited = self.travel_fraction * step.comm.allreduce(local, op=MPI.MIN)
         return float(np.clip(min(travel_limited, self.growth * dt_accepted), self.min_dt, self.max_dt))
+
+
+def step_towards(proposed: float, time_now: float, stop: float, min_dt: float) -> float:
+    """The step to take from `time_now` towards the next `stop` (an output time, a kink of a tool's motion): the
+    `proposed` one, or the rest when it fits; when the rest is less than two proposals it is halved, so no step
+    falls far below the proposal (a sliver of a step would let a contact correction become a velocity spike)."""
+    remaining = stop - time_now
+    if remaining <= proposed * (1.0 + 1e-9):
+        return max(remaining, min_dt)
+    if remaining < 2.0 * proposed:
+        return max(0.5 * remaining, min_dt)
+    return proposed
 
 
 def advance(step: MixedStep, dt: float, control: TimeControl, time_now: float,

@@ -30,7 +30,7 @@ import numpy as np
 from .particles import ParticleMesh, boundary_edges_of, signed_areas
 
 __all__ = ["AXIS", "WALL", "BOTTOM", "FLOOR", "OUTLET", "FREE_SURFACE",
-           "rectangle", "silo_fill", "column", "polygon"]
+           "rectangle", "silo_fill", "column", "mill_charge", "mill_charge_outline", "polygon"]
 
 AXIS = 1
 WALL = 2
@@ -293,3 +293,95 @@ def column(width: float, height: float, size: float, *, comm=None) -> ParticleMe
     W, H = float(width), float(height)
     return polygon([(0.0, 0.0), (W, 0.0), (W, H), (0.0, H)], [FLOOR, FREE_SURFACE, FREE_SURFACE, AXIS], size,
                    comm=comm, name="column")
+
+
+def _drum_boundary_radius(phi: np.ndarray, radius: float, lifter_angles: np.ndarray, lifter_radius: float) -> np.ndarray:
+    """Distance from the drum's centre to the edge of its free region along the ray at angle ``phi``: the shell
+    ``radius``, or the near side of a lifter disc (radius ``lifter_radius``, centred on the shell) the ray meets."""
+    rho = np.full(phi.shape, float(radius))
+    for angle in lifter_angles:
+        offset = np.angle(np.exp(1j * (phi - angle)))
+        s = np.sin(offset)
+        hits = (np.abs(offset) < 0.5 * np.pi) & (np.abs(s) * radius <= lifter_radius)
+        near = radius * np.cos(offset) - np.sqrt(np.clip(lifter_radius ** 2 - (radius * s) ** 2, 0.0, None))
+        rho = np.where(hits, np.minimum(rho, near), rho)
+    return rho
+
+
+def mill_charge_outline(radius: float, filling: float, lifters: int, lifter_diameter: float, size: float, *,
+                        phase: float = 0.0, surface=None) -> tuple[np.ndarray, np.ndarray, float]:
+    """The charge of a mill at rest: the free region of the drum (shell of ``radius`` minus ``lifters`` discs of
+    ``lifter_diameter`` centred on the shell at angles ``phase + 2πk/N``, centre at the origin) below a level
+    free surface ``y = level``, with ``level`` chosen so that the charge's area is ``filling · π radius²`` (the
+    bulk volume over the drum's internal volume, the mill engineer's J).
+
+    Returns the counter-clockwise outline (vertices about ``size`` apart along the drum, the lifters' arcs
+    pushed out by their sagitta so that no chord enters a lifter), one marker per side (:data:`FREE_SURFACE`
+    everywhere: the whole boundary is in contact with the turning drum, and a marker change would make two
+    corners the remesher never moves, which end up side by side as the charge turns, leaving a sliver element
+    that shrinks the adaptive Δt) and ``level`` (m). ``surface``, optional ``points -> (signed
+    distance, normal)`` of the actual free region (a drum with filleted lifters, `tools.Drum.evaluate`): outline
+    points outside it are moved onto it.
+    """
+    R, h = float(radius), float(size)
+    if not 0.0 < filling < 1.0:
+        raise ValueError(f"filling must lie in (0, 1), got {filling}")
+    lifter_radius = 0.5 * float(lifter_diameter)
+    angles = float(phase) + 2.0 * np.pi * np.arange(int(lifters)) / max(int(lifters), 1)
+    # Chords of length h cut into a circle of radius r by h²/(8r): sample lifters that much larger.
+    lifter_sampled = lifter_radius + h * h / (8.0 * lifter_radius) if lifters else 0.0
+    phi = np.linspace(-0.5 * np.pi, 1.5 * np.pi, 20001)
+    rho = _drum_boundary_radius(phi, R, angles[:int(lifters)], lifter_sampled) if lifters else np.full(phi.shape, R)
+    curve = np.column_stack([rho * np.cos(phi), rho * np.sin(phi)])
+    if surface is not None:
+        distance, normal = surface(curve)[:2]
+        curve = curve + np.clip(-distance, 0.0, None)[:, None] * normal
+
+    def below(level):
+        """Dense outline of the free region below `level`, CCW from its left to its right end, then the chord."""
+        inside = curve[:, 1] < level
+        ends = np.flatnonzero(np.diff(inside.astype(int)))
+        if ends.size != 2:
+            raise ValueError(f"the level surface y = {level:.4g} m must cut the drum's outline twice, "
+                             f"it cuts it {ends.size} times (a lifter at the surface?)")
+        points = [curve[k] + (level - curve[k, 1]) / (curve[k + 1, 1] - curve[k, 1]) * (curve[k + 1] - curve[k])
+                  for k in ends]
+        # phi runs from −π/2 CCW: the charge is the wrap-around run from the second crossing to the first.
+        run = np.concatenate([curve[ends[1] + 1:], curve[:ends[0] + 1]])
+        return np.vstack([points[1], run, points[0]])
+
+    def area(poly):
+        x, y = poly[:, 0], poly[:, 1]
+        return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+    target = float(filling) * np.pi * R * R
+    low, high = -R * (1.0 - 1e-9), R * (1.0 - 1e-9)
+    for _ in range(60):
+        level = 0.5 * (low + high)
+        if area(below(level)) < target:
+            low = level
+        else:
+            high = level
+    dense = below(level)
+    # Resample the drum side about h apart, keeping the lifters' kinks (where the outline leaves the shell).
+    step = np.hypot(*np.diff(dense, axis=0).T)
+    arc = np.concatenate([[0.0], np.cumsum(step)])
+    on_shell = np.abs(np.hypot(dense[:, 0], dense[:, 1]) - R) < 1e-6 * R
+    kinks = np.flatnonzero(np.diff(on_shell.astype(int))) + 1
+    breaks = np.unique(np.concatenate([[0], kinks, [dense.shape[0] - 1]]))
+    keep = []
+    for a, b in zip(breaks[:-1], breaks[1:]):
+        pieces = max(1, int(round((arc[b] - arc[a]) / h)))
+        keep.extend(np.searchsorted(arc, np.linspace(arc[a], arc[b], pieces + 1)[:-1]).tolist())
+    keep = np.unique(np.concatenate([keep, [dense.shape[0] - 1]])).astype(int)
+    outline = dense[keep]
+    return outline, np.full(outline.shape[0], FREE_SURFACE, dtype=np.int32), float(level)
+
+
+def mill_charge(radius: float, filling: float, lifters: int, lifter_diameter: float, size: float, *,
+                phase: float = 0.0, surface=None, comm=None) -> tuple[ParticleMesh, float]:
+    """The mill charge of :func:`mill_charge_outline` meshed at ``size``; returns the particles (empty off rank
+    0) and the level of its free surface, m."""
+    outline, markers, level = mill_charge_outline(radius, filling, lifters, lifter_diameter, size, phase=phase,
+                                                  surface=surface)
+    return polygon(outline, markers, size, comm=comm, name="mill_charge"), level

@@ -28,6 +28,7 @@ def step_builder(case: Case, supports: list[DirichletCondition], tools) -> Calla
         return MixedStep(bundle.mesh, bundle.facet_tags, case.model, model, case.material.density, case.gravity,
                          supports, petsc_options=solver.petsc_options, scheme=solver.scheme, integrator=integrator,
                          max_iterations=solver.max_iterations, tolerance=solver.tolerance, tools=tools,
-                         contact_penalty=case.contact.penalty)
+                         contact_penalty=case.contact.penalty,
+                         contact_recovery_speed=case.contact.recovery_speed)
 
     return build

@@ -1,0 +1,228 @@
+"""Tumbling mill: the charge's motion, the drum's torque by tractions and by energy balance, and the power draw.
+
+A drum of inner radius R = `[mill] diameter`/2 with `lifters` semicircular bars of `lifter_diameter` on its
+shell holds a granular charge filling `filling` of its internal volume, at rest with a level surface at t = 0
+(plane strain, forces per metre of depth; every torque, power and energy reported is for the full `depth`).
+The drum turns counter-clockwise (the charge is lifted on the +x side), its speed ramping linearly from rest
+to `speed_fraction` of the critical speed ω_c = √(g/R) over `ramp_time`, then constant for `revolutions`
+revolutions; the last full revolution is the measured one. The shell and the lifters are one rigid tool in
+frictional Nitsche contact (Coulomb μ = `wall_friction`) with the whole charge boundary; there are no supports.
+
+Three estimates of the torque the motor must apply (positive when it drives the drum counter-clockwise):
+
+- tractions: minus the moment about the axis of the contact forces of the charge on the drum;
+- energy balance: the drum's power into the charge from the charge's own energy budget, divided by ω,
+  (dK/dt + P_int − P_gravity − P_slip) / ω, with P_slip ≤ 0 the friction work at the drum; the two agree
+  when the discrete momentum balance conserves energy (backward Euler's numerical dissipation separates them);
+- lever arm: M g x_cm, the moment of the charge's weight about the axis (x_cm its centroid's abscissa);
+  angular momentum balance makes its mean over a steady revolution equal the mean driving torque.
+
+The dynamic angle of repose θ_r is the slope of a straight line fitted to the free surface (boundary nodes
+farther than one element from the drum); the classical torque-arm estimate of the power is
+P = M g d_c sin θ_r ω with d_c the distance from the axis to the centroid of the charge at rest.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from dolfinx_pfem.config import Case
+from dolfinx_pfem.errors import ConfigError
+from dolfinx_pfem.io import FieldWriter, TableWriter, write_summary
+from dolfinx_pfem.meshing import initial
+from dolfinx_pfem.particle_state import gather_state
+from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
+from dolfinx_pfem.progress import Progress
+from dolfinx_pfem.scenes import mill_report
+from dolfinx_pfem.scenes.common import step_builder
+from dolfinx_pfem.solver import TimeControl, advance, step_towards
+from dolfinx_pfem.tools import critical_speed, mill_tools
+
+TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "drum_angle_rad", "drum_speed_rad_s", "torque_tractions_nm",
+                      "torque_energy_nm", "torque_lever_arm_nm", "kinetic_energy_j", "internal_power_w",
+                      "gravity_power_w", "slip_power_w", "drum_power_w", "centroid_x_m", "centroid_y_m",
+                      "repose_angle_deg", "max_velocity_m_s", "max_penetration_m", "volume_m3", "remeshes"]
+LIFTER_PHASE = math.pi / 8.0
+"""Angle of the first lifter at rest, rad: lifters sit between the axes, none at the bottom or at the surface."""
+LIFTER_FILLET = 0.2
+"""Radius of the fillets between the lifters and the shell, in lifter diameters (a weld's rounding): contact
+takes one surface per node, and in a sharp corner the material pressed by a lifter squeezed into the shell."""
+FIELDS_EVERY = 10
+"""VTK fields are written at every this many output times."""
+
+
+def validate(case: Case) -> None:
+    if case.model != "plane_strain":
+        raise ConfigError(f"[case] model = {case.model!r}: the mill is modelled in plane strain only")
+    if case.mill.rods:
+        raise ConfigError(f"[mill] rods = {len(case.mill.rods)} rod families: free steel rods are not available "
+                          "yet (remove [[mill.rods]])")
+
+
+def schedule(case: Case) -> dict:
+    """Speeds and times of the run: target ω (rad/s), ω_c, the revolution period (s), the end of the ramp,
+    the start of the measured revolution and the end time (s)."""
+    mill = case.mill
+    omega_critical = critical_speed(0.5 * mill.diameter, case.gravity)
+    omega = mill.speed_fraction * omega_critical
+    period = 2.0 * math.pi / omega
+    end = mill.ramp_time + mill.revolutions * period
+    return {"omega_rad_s": omega, "critical_speed_rad_s": omega_critical, "period_s": period,
+            "ramp_end_s": mill.ramp_time, "measured_from_s": max(mill.ramp_time, end - period), "end_s": end}
+
+
+def run(case: Case, outdir: Path) -> dict:
+    """Turn the drum from rest through the ramp and the full-speed revolutions; returns the summary."""
+    validate(case)
+    comm = MPI.COMM_WORLD
+    wall_clock = time.perf_counter()
+    mill = case.mill
+    radius, depth = 0.5 * mill.diameter, mill.depth
+    plan = schedule(case)
+    tools = mill_tools(mill.diameter, mill.lifters, mill.lifter_diameter, plan["omega_rad_s"], mill.ramp_time,
+                       mill.wall_friction, phase=LIFTER_PHASE, fillet=LIFTER_FILLET * mill.lifter_diameter)
+    drum = tools[0]
+    build = step_builder(case, [], tools)
+    particles, level = initial.mill_charge(radius, mill.filling, mill.lifters, mill.lifter_diameter,
+                                           case.mesh.size, phase=LIFTER_PHASE, surface=drum.evaluate,
+                                           comm=comm)
+    domain = PfemDomain(comm, particles, build, RemeshSettings.from_case(case.mesh, case.mesh.size))
+    mass = case.material.density * domain.ledger.initial * depth
+    rest_centroid = charge_centroid(domain.step)
+
+    end = plan["end_s"]
+    control = TimeControl(dt=case.time.dt, min_dt=case.time.min_dt, max_dt=case.time.max_dt,
+                          adaptive=case.time.adaptive)
+    fields = FieldWriter(comm, outdir) if case.output.fields else None
+    series = TableWriter(comm, outdir / "timeseries.csv", TIMESERIES_COLUMNS)
+    history, snapshots = [], []
+    snapshot_times = [0.0, mill.ramp_time, end]
+
+    def snapshot(t):
+        state = gather_state(domain.step, domain.bundle, domain.particles)
+        if comm.rank == 0:
+            snapshots.append({"time_s": t, "lifter_centres": drum.lifter_centres(t), "points": state.mesh.points,
+                              "triangles": state.mesh.triangles,
+                              "speed_m_s": np.linalg.norm(state.nodal["velocity"], axis=1),
+                              "pressure_pa": -state.nodal["pressure"],
+                              "plastic_factor": state.cells["plastic_factor"]})
+
+    def record(t, dt):
+        step = domain.step
+        row = torque_estimates(step, drum, t, mass, depth, case.gravity)
+        row.update({"time_s": t, "dt_s": dt, "nodes": step.node_count(), "drum_angle_rad": drum.angle(t),
+                    "drum_speed_rad_s": drum.angular_velocity(t),
+                    "repose_angle_deg": repose_angle(domain, drum, t, case.mesh.size),
+                    "max_velocity_m_s": step.max_speed(), "max_penetration_m": penetration(step, tools, t),
+                    "volume_m3": step.volume() * depth, "remeshes": len(domain.reports)})
+        series.write(row)
+        history.append(row)
+        if fields and len(history) % FIELDS_EVERY == 1:
+            fields.write(step, t)
+
+    snapshot(0.0)
+    t, steps = 0.0, 0
+    proposed = case.time.dt
+    next_output = case.output.every
+    with Progress(comm, end, headline="torque N·m") as progress:
+        while t < end * (1.0 - 1e-12):
+            stops = [next_output, end] + ([mill.ramp_time] if t < mill.ramp_time else [])
+            clipped = step_towards(proposed, t, min(stops), case.time.min_dt)
+            output_step = t + clipped >= min(next_output, end) * (1.0 - 1e-9)
+            dt = advance(domain.step, clipped, control, t, store_reactions=output_step)
+            t += dt
+            steps += 1
+            domain.step_taken()
+            if t >= next_output * (1.0 - 1e-9) or t >= end * (1.0 - 1e-12):
+                record(t, dt)
+                next_output += case.output.every
+            if any(abs(t - ts) < 1e-9 * max(1.0, ts) for ts in snapshot_times[1:]):
+                snapshot(t)
+            if domain.due():
+                domain.remesh()
+            progress.update(t, dt, domain.step.node_count(), history[-1]["torque_tractions_nm"] if history else 0.0)
+            proposed = control.next_dt(domain.step, dt if dt < clipped else proposed)
+    if fields:
+        fields.close()
+    series.close()
+
+    step = domain.step
+    volume = step.volume()
+    summary = {"scene": "mill", "model": case.model, "time_s": t, "steps": steps, "nodes": step.node_count(),
+               "remeshes": len(domain.reports), **plan, "speed_fraction": mill.speed_fraction,
+               "charge_mass_kg": mass, "rest_level_m": level, "rest_centroid_distance_m": float(np.hypot(*rest_centroid)),
+               "volume_change_rel": domain.ledger.material_change(volume) / domain.ledger.initial,
+               "volume_ledger": domain.ledger.as_dict(volume)}
+    summary.update(mill_report.steady_revolution(history, plan, mill.lifters, mass, case.gravity,
+                                                 summary["rest_centroid_distance_m"]))
+    summary["max_penetration_m"] = max(row["max_penetration_m"] for row in history)
+    summary["wall_time_s"] = time.perf_counter() - wall_clock
+    summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
+    figures = []
+    if case.output.figures and comm.rank == 0:
+        figures = mill_report.figures(outdir, case, history, snapshots, summary)
+    summary["figures"] = comm.bcast(figures, root=0)
+    write_summary(comm, outdir / "summary.json", summary)
+    step.destroy()
+    return summary
+
+
+def charge_centroid(step) -> np.ndarray:
+    """Centroid of the charge (x, y), m (collective)."""
+    owned = step.num_owned_cells
+    areas = np.abs(step.signed_areas()[:owned])
+    centroids = step.cell_coordinates()[:owned].mean(axis=1)
+    sums = step.comm.allreduce(np.array([areas.sum(), areas @ centroids[:, 0], areas @ centroids[:, 1]]),
+                               op=MPI.SUM)
+    return sums[1:] / sums[0]
+
+
+def torque_estimates(step, drum, t: float, mass: float, depth: float, gravity: float) -> dict:
+    """The driving torque of the drum by tractions, by energy balance and by the weight's lever arm (N·m, full
+    depth, counter-clockwise positive), and the energy budget's terms (W, J), after an output step (collective)."""
+    owned = step.msh.geometry.index_map().size_local
+    loads = step.contact.tool_loads(step.contact_forces, owned, t)
+    powers = step.powers
+    others = sum(value for key, value in powers.items()
+                 if key.startswith("tool_power:") and key != f"tool_power:{drum.name}")
+    drum_power = (powers["kinetic_energy_rate"] + powers["internal"] - powers["gravity"] - powers["slip_power"]
+                  - others) * depth
+    omega = drum.angular_velocity(t)
+    centroid = charge_centroid(step)
+    return {"torque_tractions_nm": -loads[0]["torque_nm"] * depth,
+            "torque_energy_nm": drum_power / omega if omega > 0.0 else float("nan"),
+            "torque_lever_arm_nm": mass * gravity * centroid[0],
+            "kinetic_energy_j": step.kinetic_energy() * depth, "internal_power_w": powers["internal"] * depth,
+            "gravity_power_w": powers["gravity"] * depth, "slip_power_w": powers["slip_power"] * depth,
+            "drum_power_w": powers[f"tool_power:{drum.name}"] * depth,
+            "centroid_x_m": float(centroid[0]), "centroid_y_m": float(centroid[1])}
+
+
+def penetration(step, tools, t: float) -> float:
+    """Deepest penetration of a node into the drum or a lifter, m (0 if none; collective)."""
+    owned = step.msh.geometry.index_map().size_local
+    distance = tools.distance(step.msh.geometry.x[:owned, :2], t)
+    return step.comm.allreduce(float(max(0.0, -distance.min(initial=0.0))), op=MPI.MAX)
+
+
+def repose_angle(domain: PfemDomain, drum, t: float, size: float) -> float:
+    """Dynamic angle of repose, degrees (counter-clockwise positive): slope of the total-least-squares line
+    through the free surface, the boundary nodes farther than one element `size` from the drum (collective)."""
+    positions = domain.particle_positions()
+    angle = None
+    if domain.comm.rank == 0:
+        nodes = np.unique(domain.particles.boundary_edges)
+        points = positions[nodes]
+        free = points[drum.distance(points, t) > size]
+        if free.shape[0] >= 3:
+            centred = free - free.mean(axis=0)
+            direction = np.linalg.svd(centred, full_matrices=False)[2][0]
+            angle = math.degrees(math.atan(direction[1] / direction[0])) if direction[0] != 0.0 else 90.0
+        else:
+            angle = float("nan")
+    return domain.comm.bcast(angle, root=0)

@@ -1,0 +1,173 @@
+"""Mill results from a run's time series and snapshots: the steady revolution's means, the torque's oscillation
+period, the torque-arm estimate from the dynamic angle of repose, and the figures (paper Figs. 13-16, 19).
+
+Torques are the motor's driving torque, N·m for the full drum depth, counter-clockwise positive; powers W.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.tri import Triangulation  # noqa: E402
+
+TORQUES = {"torque_tractions_nm": "contact tractions", "torque_energy_nm": "energy balance",
+           "torque_lever_arm_nm": "lever arm M g x_cm"}
+
+
+def _time_mean(t: np.ndarray, values: np.ndarray) -> float:
+    """Trapezoidal time average of samples, ignoring NaN samples."""
+    ok = np.isfinite(values)
+    t, values = t[ok], values[ok]
+    if t.size < 2 or t[-1] <= t[0]:
+        return float(np.mean(values)) if values.size else float("nan")
+    return float(np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(t)) / (t[-1] - t[0]))
+
+
+def dominant_period(t: np.ndarray, values: np.ndarray, shortest_cycles: float = 1.5) -> float:
+    """Period of the strongest oscillation of uniformly sampled `values` (s): the peak of the Hann-windowed,
+    64× zero-padded periodogram of the linearly detrended signal, above `shortest_cycles` cycles per window."""
+    if t.size < 8:
+        return float("nan")
+    duration = t[-1] - t[0]
+    detrended = values - np.polyval(np.polyfit(t, values, 1), t)
+    padded = 64 * t.size
+    spectrum = np.abs(np.fft.rfft(detrended * np.hanning(t.size), n=padded))
+    frequency = np.fft.rfftfreq(padded, d=duration / (t.size - 1))
+    band = frequency > shortest_cycles / duration
+    if not band.any():
+        return float("nan")
+    return float(1.0 / frequency[band][np.argmax(spectrum[band])])
+
+
+def steady_revolution(history: list[dict], plan: dict, lifters: int, mass: float, gravity: float,
+                      rest_centroid_distance: float) -> dict:
+    """Means over the measured revolution (rows from `plan["measured_from_s"]` on) and the checks on them."""
+    rows = [row for row in history if row["time_s"] >= plan["measured_from_s"] - 1e-9]
+    t = np.array([row["time_s"] for row in rows])
+    column = {key: np.array([row[key] for row in rows], dtype=float)
+              for key in (*TORQUES, "drum_speed_rad_s", "repose_angle_deg")}
+    means = {key: _time_mean(t, column[key]) for key in TORQUES}
+    tractions = means["torque_tractions_nm"]
+    power = _time_mean(t, column["torque_tractions_nm"] * column["drum_speed_rad_s"])
+    repose = _time_mean(t, column["repose_angle_deg"])
+    repose_torque = mass * gravity * rest_centroid_distance * math.sin(math.radians(repose))
+    period = dominant_period(t, column["torque_tractions_nm"])
+    lifter_period = plan["period_s"] / lifters if lifters else float("nan")
+    duration = float(t[-1] - t[0]) if t.size else 0.0
+    return {
+        "measured_from_s": plan["measured_from_s"],
+        "measured_revolutions": duration / plan["period_s"],
+        "mean_torque_nm": tractions,
+        "mean_power_w": power,
+        **means,
+        "energy_vs_tractions_rel": (means["torque_energy_nm"] - tractions) / abs(tractions),
+        "lever_arm_vs_tractions_rel": (means["torque_lever_arm_nm"] - tractions) / abs(tractions),
+        "lever_arm_vs_energy_rel": (means["torque_lever_arm_nm"] - means["torque_energy_nm"])
+        / abs(means["torque_energy_nm"]),
+        "torque_std_nm": float(np.nanstd(column["torque_tractions_nm"])),
+        "repose_angle_deg": repose,
+        "torque_repose_nm": repose_torque,
+        "power_repose_w": repose_torque * plan["omega_rad_s"],
+        "torque_period_s": period,
+        "lifter_period_s": lifter_period,
+        "torque_period_over_lifter_period": period / lifter_period,
+    }
+
+
+def figures(outdir: Path, case, history: list[dict], snapshots: list[dict], summary: dict) -> list[str]:
+    """The mill's figures into `outdir`; returns their file names."""
+    return [_torque_time(outdir / "torque_time.png", history, summary),
+            _torque_angle(outdir / "torque_angle.png", history, summary),
+            _fields(outdir / "mill_fields.png", case, snapshots)]
+
+
+def _series(history, key):
+    return np.array([row[key] for row in history], dtype=float)
+
+
+def _torque_time(path: Path, history, summary) -> str:
+    """Fig. 15: the three torques against time over the ramp, the transient and the measured revolution."""
+    t = _series(history, "time_s")
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.axvspan(0.0, summary["ramp_end_s"], color="0.92", label="speed ramp")
+    ax.axvspan(summary["measured_from_s"], t[-1], color="#e0ecf8", label="measured revolution")
+    for key, label in TORQUES.items():
+        ax.plot(t, _series(history, key), lw=1.0, label=label)
+    ax.axhline(summary["mean_torque_nm"], color="k", ls="--", lw=0.8,
+               label=f"mean {summary['mean_torque_nm']:.3g} N·m")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("driving torque (N·m)")
+    ax.set_title(f"mill at {100 * summary['speed_fraction']:.0f} % of critical speed")
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path.name
+
+
+def _torque_angle(path: Path, history, summary) -> str:
+    """Fig. 16: the torques over the measured revolution against the drum's angle."""
+    rows = [row for row in history if row["time_s"] >= summary["measured_from_s"] - 1e-9]
+    angle = np.degrees(np.array([row["drum_angle_rad"] for row in rows]))
+    angle -= angle[0]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for key, label in TORQUES.items():
+        ax.plot(angle, [row[key] for row in rows], lw=1.0, label=label)
+    ax.axhline(summary["mean_torque_nm"], color="k", ls="--", lw=0.8, label="mean (tractions)")
+    ax.set_xlabel("drum angle in the measured revolution (°)")
+    ax.set_ylabel("driving torque (N·m)")
+    ax.set_xlim(0, max(360.0, angle[-1]))
+    ax.set_title(f"steady revolution: torque period {summary['torque_period_s']:.3g} s, "
+                 f"lifter passage {summary['lifter_period_s']:.3g} s")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path.name
+
+
+def _drum_outline(ax, case, lifter_centres: np.ndarray) -> None:
+    mill = case.mill
+    radius = 0.5 * mill.diameter
+    phi = np.linspace(0.0, 2.0 * np.pi, 361)
+    ax.plot(radius * np.cos(phi), radius * np.sin(phi), color="k", lw=0.8)
+    for centre in lifter_centres:
+        ax.add_patch(plt.Circle(tuple(centre), 0.5 * mill.lifter_diameter, color="0.4"))
+
+
+def _fields(path: Path, case, snapshots) -> str:
+    """Figs. 13, 14, 19: speed, pressure (compression positive) and plastic factor α at the snapshots."""
+    rows = [("speed_m_s", "speed (m/s)", "viridis", False, 1.0),
+            ("pressure_pa", "pressure (kPa)", "magma_r", False, 1e-3),
+            ("plastic_factor", "plastic factor α", "coolwarm", True, 1.0)]
+    radius = 0.5 * case.mill.diameter
+    fig, axes = plt.subplots(len(rows), len(snapshots), figsize=(3.2 * len(snapshots), 3.0 * len(rows)),
+                             squeeze=False)
+    for j, snap in enumerate(snapshots):
+        tri = Triangulation(snap["points"][:, 0], snap["points"][:, 1], snap["triangles"])
+        for i, (key, label, cmap, cellwise, scale) in enumerate(rows):
+            ax = axes[i, j]
+            values = snap[key] * scale
+            if cellwise:
+                art = ax.tripcolor(tri, facecolors=values, cmap=cmap, vmin=0.0, vmax=1.0)
+            else:
+                art = ax.tripcolor(tri, values, shading="gouraud", cmap=cmap)
+            _drum_outline(ax, case, snap["lifter_centres"])
+            ax.set_aspect("equal")
+            ax.set_xlim(-1.05 * radius, 1.05 * radius)
+            ax.set_ylim(-1.05 * radius, 1.05 * radius)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            fig.colorbar(art, ax=ax, shrink=0.8, label=label)
+            if i == 0:
+                ax.set_title(f"t = {snap['time_s']:.2f} s")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name

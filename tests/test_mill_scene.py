@@ -1,0 +1,139 @@
+"""The mill scene: the charge's outline, the steady-revolution analysis, and a tiny mill end to end.
+
+The end-to-end run turns a coarse charge (8 mm elements, ~500 nodes) at 35 % of critical speed for 0.3 of a
+revolution after a 0.2 s ramp; the three torque estimates (contact tractions, energy balance, lever arm of the
+weight) must agree and the charge must keep its volume. Runs serially and under `mpirun -n 2`.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from dolfinx_pfem import scenes
+from dolfinx_pfem.config import load_case
+from dolfinx_pfem.errors import ConfigError
+from dolfinx_pfem.meshing import initial
+from dolfinx_pfem.scenes import mill, mill_report
+from dolfinx_pfem.solver import step_towards
+from dolfinx_pfem.tools import Drum
+
+RADIUS, LIFTERS, LIFTER_DIAMETER = 0.142, 8, 0.025
+
+
+@pytest.mark.serial
+@pytest.mark.parametrize("filling", [0.2, 0.35, 0.5])
+def test_charge_outline_fills_the_drum_to_the_filling(filling):
+    """The outline's area is filling·πR² (to 0.2 %: chords of 3.6 mm on the shell and the lifters' arcs), its
+    vertices lie in the drum's free region, and its level side is flat."""
+    outline, markers, level = initial.mill_charge_outline(RADIUS, filling, LIFTERS, LIFTER_DIAMETER, 0.0036,
+                                                          phase=mill.LIFTER_PHASE)
+    x, y = outline.T
+    area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+    assert area == pytest.approx(filling * math.pi * RADIUS ** 2, rel=2e-3)
+    drum = Drum(RADIUS, LIFTERS, LIFTER_DIAMETER, phase=mill.LIFTER_PHASE)
+    assert drum.distance(outline).min() > -1e-9
+    assert np.all(y <= level + 1e-12)
+    assert np.all(markers == initial.FREE_SURFACE), "one marker: no corners the remesher must keep"
+    assert y[0] == pytest.approx(level) and y[-1] == pytest.approx(level)
+
+
+@pytest.mark.serial
+def test_filleted_drum_is_an_exact_distance():
+    """With 3 mm fillets the drum's distance equals the sharp one within 3 mm of the surface away from the
+    lifter–shell junctions, is smaller near them (the fillet is solid), and its normal is its gradient."""
+    sharp = Drum(RADIUS, LIFTERS, LIFTER_DIAMETER)
+    rounded = Drum(RADIUS, LIFTERS, LIFTER_DIAMETER, fillet=0.003)
+    points = np.random.default_rng(1).uniform(-0.15, 0.15, (50000, 2))
+    d_sharp, d_round = sharp.distance(points), rounded.distance(points)
+    offset = 2.0 * math.asin(0.5 * LIFTER_DIAMETER / (2.0 * RADIUS))
+    junctions = np.array([[RADIUS * math.cos(2 * math.pi * k / 8 + s * offset),
+                           RADIUS * math.sin(2 * math.pi * k / 8 + s * offset)] for k in range(8) for s in (1, -1)])
+    to_junction = np.min(np.hypot(points[:, None, 0] - junctions[None, :, 0],
+                                  points[:, None, 1] - junctions[None, :, 1]), axis=1)
+    far = (to_junction > 0.012) & (np.abs(d_sharp) < 0.003)
+    assert np.abs(d_sharp - d_round)[far].max() < 1e-12
+    near = to_junction < 0.003
+    assert np.all(d_round[near] <= d_sharp[near] + 1e-12) and (d_sharp - d_round)[near].max() > 5e-4
+    h = 1e-7
+    gradient = np.stack([(rounded.distance(points + [h, 0]) - rounded.distance(points - [h, 0])) / (2 * h),
+                         (rounded.distance(points + [0, h]) - rounded.distance(points - [0, h])) / (2 * h)], axis=1)
+    assert np.abs(gradient - rounded.normal(points)).max() < 1e-5
+
+
+@pytest.mark.serial
+def test_dominant_period_of_a_sampled_oscillation():
+    """A 0.125 s sine on a trend, sampled every 5 ms over one second, gives its period within 1 %."""
+    t = np.arange(0.0, 1.0 + 1e-12, 0.005)
+    signal = 3.0 + 0.5 * t + 0.8 * np.sin(2 * np.pi * t / 0.125 + 0.3) + 0.2 * np.sin(2 * np.pi * t / 0.05)
+    assert mill_report.dominant_period(t, signal) == pytest.approx(0.125, rel=0.01)
+
+
+@pytest.mark.serial
+def test_steady_revolution_means_and_repose_estimate():
+    """Means over the measured window only; torque-arm estimate M g d_c sin θ_r and its power at ω."""
+    plan = {"measured_from_s": 1.0, "period_s": 1.0, "omega_rad_s": 2 * math.pi}
+    history = [{"time_s": t, "torque_tractions_nm": 10.0 if t >= 1.0 else 99.0, "torque_energy_nm": 9.6,
+                "torque_lever_arm_nm": 10.5, "drum_speed_rad_s": 2 * math.pi, "repose_angle_deg": 30.0}
+               for t in np.linspace(0.0, 2.0, 201)]
+    out = mill_report.steady_revolution(history, plan, lifters=8, mass=2.0, gravity=10.0, rest_centroid_distance=0.1)
+    assert out["mean_torque_nm"] == pytest.approx(10.0)
+    assert out["mean_power_w"] == pytest.approx(20 * math.pi)
+    assert out["energy_vs_tractions_rel"] == pytest.approx(-0.04)
+    assert out["lever_arm_vs_tractions_rel"] == pytest.approx(0.05)
+    assert out["torque_repose_nm"] == pytest.approx(2.0 * 10.0 * 0.1 * 0.5)
+    assert out["lifter_period_s"] == pytest.approx(0.125)
+    assert out["measured_revolutions"] == pytest.approx(1.0)
+
+
+@pytest.mark.serial
+def test_step_towards_never_leaves_a_sliver():
+    assert step_towards(1e-3, 0.0, 0.01, 1e-6) == 1e-3
+    assert step_towards(1e-3, 0.0, 1.5e-3, 1e-6) == pytest.approx(0.75e-3)
+    assert step_towards(1e-3, 0.0, 0.8e-3, 1e-6) == pytest.approx(0.8e-3)
+    t, steps = 0.0, []
+    while t < 0.0105 - 1e-12:
+        steps.append(step_towards(1e-3, t, 0.0105, 1e-6))
+        t += steps[-1]
+    assert t == pytest.approx(0.0105) and min(steps) >= 0.5e-3
+
+
+@pytest.mark.serial
+@pytest.mark.parametrize("override, words", [
+    (["case.model=axisymmetric"], ["[case] model", "plane strain"]),
+])
+def test_mill_refuses_what_it_cannot_model(override, words):
+    case = load_case("mill", override)
+    with pytest.raises(ConfigError) as error:
+        scenes.validate(case)
+    for word in words:
+        assert word in str(error.value)
+
+
+TINY = ["mesh.size=0.008", "mesh.fine_size=0.008", "mill.ramp_time=0.2", "mill.revolutions=0.3",
+        "mill.speed_fraction=0.35", "output.every=0.01", "time.max_dt=1e-3"]
+
+
+@pytest.mark.mpi
+def test_tiny_mill_torques_agree(shared_tmp):
+    case = load_case("mill", TINY)
+    summary = scenes.run(case, shared_tmp)
+    for name in ("summary.json", "timeseries.csv", "fields.pvd", "torque_time.png", "torque_angle.png",
+                 "mill_fields.png"):
+        assert (shared_tmp / name).exists(), name
+    written = json.loads((shared_tmp / "summary.json").read_text())
+    assert written["steps"] == summary["steps"] > 0
+    plan = mill.schedule(case)
+    assert summary["time_s"] == pytest.approx(plan["end_s"])
+    assert summary["charge_mass_kg"] == pytest.approx(1675.0 * 0.35 * math.pi * RADIUS ** 2 * 0.441, rel=0.01)
+    # The drum lifts the charge on its rising (+x) side: a positive driving torque and power.
+    assert summary["mean_torque_nm"] > 1.0 and summary["mean_power_w"] > 0.0
+    assert summary["mean_power_w"] == pytest.approx(summary["mean_torque_nm"] * plan["omega_rad_s"], rel=1e-9)
+    # Measured serially: energy −1.0 %, lever arm +5.0 % (0.3 of a revolution after the ramp is not yet steady),
+    # volume +0.82 %, repose 41°, deepest penetration 1.5 mm (one remesh; µm otherwise).
+    assert abs(summary["energy_vs_tractions_rel"]) < 0.03
+    assert abs(summary["lever_arm_vs_tractions_rel"]) < 0.1
+    assert abs(summary["volume_change_rel"]) < 0.015
+    assert 20.0 < summary["repose_angle_deg"] < 60.0
+    assert summary["max_penetration_m"] < 0.004
