@@ -700,14 +700,14 @@ class Drum(Tool):
         # Outside E: the nearest of the candidate closest points of E (on the shell circle, on a bar circle,
         # or a corner where the two meet).
         candidates = [np.where((rho > 0.0)[:, None], rel / safe * shell, np.array([0.0, -shell]))]
+        # corners: the shell circle meets a bar circle where the ray from the centre is at ±β from the bar's
+        beta = math.acos(np.clip((shell ** 2 + self.radius ** 2 - bar ** 2) / (2.0 * shell * self.radius), -1.0, 1.0))
         for ck in centres:
             relk = rel - ck
             rk = np.hypot(relk[:, 0], relk[:, 1])
             candidates.append(ck + np.where((rk > 0.0)[:, None], relk / np.where(rk > 0.0, rk, 1.0)[:, None],
                                             -ck / np.hypot(*ck)) * bar)
-            # corners: the shell circle meets this bar circle where the chord from the centre is at angle ±β
-            cos_beta = (shell ** 2 + self.radius ** 2 - bar ** 2) / (2.0 * shell * self.radius)
-            beta, phi = math.acos(np.clip(cos_beta, -1.0, 1.0)), math.atan2(ck[1], ck[0])
+            phi = math.atan2(ck[1], ck[0])
             for a in (phi - beta, phi + beta):
                 candidates.append(np.broadcast_to(shell * np.array([math.cos(a), math.sin(a)]), rel.shape))
         best = np.full(rho.shape, np.inf)
