@@ -27,8 +27,11 @@ TINY = ["silo.diameter=1.0", "silo.fill_height=1.0", "silo.outlet_diameter=0.2",
 # floor + wall = 0.9994, 1.0145 and 0.978 of the weight (still settling at 0.3 s), so it is checked serially only.
 @pytest.mark.parametrize("scheme", ["implex", pytest.param("implicit", marks=pytest.mark.serial)])
 def test_tiny_silo_confinement(shared_tmp, scheme):
-    # Implicit: semi-smooth Newton stalls at ~1.2e-6 of the weight on the wall's stick/slip switches.
-    case = load_case("silo-quick", TINY + [f"solver.scheme={scheme}", "solver.tolerance=1e-5"])
+    # Implicit: semi-smooth Newton stalls at ~1.2e-6 of the weight on the wall's stick/slip switches. It also
+    # settles later: floor + wall = 1.025 of the weight at 0.3 s, still ringing, 0.998 at 0.45 s (serial, measured
+    # with the continuity equation's volume correction; 0.9994 at 0.3 s without it).
+    settle = ["time.end=0.45", "silo.outlet_open_time=0.45"] if scheme == "implicit" else []
+    case = load_case("silo-quick", TINY + [f"solver.scheme={scheme}", "solver.tolerance=1e-5", *settle])
     scenes.validate(case)
     summary = scenes.run(case, shared_tmp)
     for name in ("summary.json", "timeseries.csv", "wall_pressure.csv", "fields.pvd", "pressure.pvd",

@@ -123,6 +123,18 @@ def deviatoric_work(kin: Kinematics, msh, deviatoric_stress, w):
     return kin.volume_weight() * ufl.inner(deviatoric_stress, kin.grad(w)) * dx_centroid
 
 
+def volume_correction(kin: Kinematics, predicted_increment):
+    """det(I + G) − 1 − tr G = I₂(G) + I₃(G) for G the gradient of `predicted_increment` (Δt v_n): the part of an
+    element's volume change over the step that the linear div Δu misses, taken from the predictor (Impl-Ex).
+
+    The continuity equation is J − 1 = Δp/κ with J = det(I + ∇Δu); its linearisation div Δu = Δp/κ inflates a
+    rigidly rotating element by (ω Δt)² every step (the straight-line update x + Δu leaves every circle): the mill
+    charge, turning with the drum, grew 1.3 % in its first 2.3 s at Δt = 1 ms (measured). With the correction the
+    rotation is area-preserving to O((ω Δt)⁴)."""
+    G = kin.grad(predicted_increment)
+    return 0.5 * (ufl.tr(G) ** 2 - ufl.tr(G * G)) + ufl.det(G)
+
+
 def step_residual(kin: Kinematics, msh, trial, test, c: StepCoefficients, deviatoric_stress, stabilised: bool = True):
     """Residual form F((Δu, p); (w, q)) of one step.
 
@@ -144,7 +156,8 @@ def step_residual(kin: Kinematics, msh, trial, test, c: StepCoefficients, deviat
     momentum = weight * (c.density * ufl.inner(acceleration, w) + p * kin.div(w)
                          - c.density * ufl.inner(c.gravity, w)) * dx
     momentum += deviatoric_work(kin, msh, deviatoric_stress, w)
-    mass = weight * q * (kin.div(du) - (p - c.pressure_old) / c.bulk_modulus) * dx
+    mass = weight * q * (kin.div(du) + volume_correction(kin, c.dt * c.velocity_old)
+                         - (p - c.pressure_old) / c.bulk_modulus) * dx
     if stabilised:
         mass -= pressure_projection(p - c.pressure_old, q, c.shear_compliance, msh, weight=c.ppp_weight)
     return momentum + mass
