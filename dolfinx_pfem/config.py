@@ -175,6 +175,9 @@ class MeshConfig:
                          doc="alpha shape (boundary = \"alpha_shape\"): keep triangles of circumradius < alpha · size")
     min_quality: float = param(0.3, unit="1", gt=0, lt=1,
                                doc="element quality below which the mesh is rebuilt")
+    merge_factor: float = param(0.0, unit="1", ge=0, le=2,
+                                doc="merge the material where two free-surface portions meet (a slit, a landing "
+                                    "cascade) across gaps narrower than merge_factor · size (0: never)")
     cell_transfer: str = param("containing_cell", choices=("containing_cell", "projection"),
                                doc="history transfer at a remesh: value of the old cell containing the new "
                                    "centroid (sharp, not conservative) or conservative projection (smears)")

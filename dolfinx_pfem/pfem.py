@@ -29,6 +29,7 @@ each term reported; the material term is the deformation's own (compaction, dila
 from __future__ import annotations
 
 import time
+from functools import partial
 from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
@@ -74,6 +75,8 @@ class RemeshSettings:
         smoothing: Laplacian smoothing of poor patches.
         cell_transfer: ``"containing_cell"`` or ``"projection"`` (conservative, smears).
         sinks: predicates (N, 2) points → (N,) bool; material in them leaves the domain.
+        merge_factor: material-surface merging where boundary portions meet (0: off; `meshing.remesh.remesh`).
+        obstacles: predicates (N, 2) points, t → (N,) bool, true inside the rigid tools at time t: no merge there.
     """
 
     target_size: object
@@ -84,12 +87,17 @@ class RemeshSettings:
     smoothing: bool = True
     cell_transfer: str = "containing_cell"
     sinks: Sequence[Callable] = ()
+    merge_factor: float = 0.0
+    obstacles: Sequence[Callable] = ()
 
     @classmethod
-    def from_case(cls, mesh, target_size, sinks: Sequence[Callable] = ()) -> "RemeshSettings":
-        """Settings from a case's `[mesh]` section (`config.MeshConfig`), a size field and the scene's sinks."""
+    def from_case(cls, mesh, target_size, sinks: Sequence[Callable] = (),
+                  obstacles: Sequence[Callable] = ()) -> "RemeshSettings":
+        """Settings from a case's `[mesh]` section (`config.MeshConfig`), a size field, the scene's sinks and
+        its obstacles (`(points, t) -> inside a tool`)."""
         return cls(target_size=target_size, every=mesh.remesh_every, min_quality=mesh.min_quality,
-                   boundary=mesh.boundary, alpha=mesh.alpha, cell_transfer=mesh.cell_transfer, sinks=tuple(sinks))
+                   boundary=mesh.boundary, alpha=mesh.alpha, cell_transfer=mesh.cell_transfer, sinks=tuple(sinks),
+                   merge_factor=mesh.merge_factor, obstacles=tuple(obstacles))
 
 
 @dataclass
@@ -229,7 +237,9 @@ class PfemDomain:
             t1 = clock()
             new_mesh, report = remesh(state.mesh, s.target_size, sinks=s.sinks, boundary=s.boundary, alpha=s.alpha,
                                       min_quality=s.min_quality, smoothing=s.smoothing,
-                                      axisymmetric=self.axisymmetric, next_id=self.next_id)
+                                      axisymmetric=self.axisymmetric, next_id=self.next_id,
+                                      merge_factor=s.merge_factor,
+                                      obstacles=[partial(inside, t=state.time) for inside in s.obstacles])
             t2 = clock()
             # One transfer call per kind of data: the point location is done once for all fields.
             nodal_fields = sorted(state.nodal)

@@ -487,3 +487,79 @@ def test_volumes_and_report_fields():
         remesh(m, 0.1, boundary="voronoi")
     with pytest.raises(ValueError):
         remesh(m, -1.0)
+
+
+# ----------------------------------------------------------------------------- merging
+def two_blocks(gap, h=0.05):
+    """Two 0.5 x 0.5 blocks side by side, `gap` apart along x, as one particle mesh (free surfaces all round)."""
+    a = rectangle(0.5, 0.5, h, comm=SELF)
+    b = rectangle(0.5, 0.5, h, origin=(0.5 + gap, 0.0), comm=SELF)
+    n = a.num_points
+    return ParticleMesh(np.vstack([a.points, b.points]), np.vstack([a.triangles, b.triangles + n]),
+                        np.vstack([a.boundary_edges, b.boundary_edges + n]),
+                        np.full(a.boundary_markers.size + b.boundary_markers.size, FREE_SURFACE, np.int32))
+
+
+def _loops(mesh):
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e = mesh.boundary_edges
+    g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(mesh.num_points,) * 2)
+    labels = connected_components(g, directed=False)[1]
+    return np.unique(labels[np.unique(e)]).size
+
+
+def test_merging_closes_a_narrow_gap():
+    """Two blocks 0.2 h apart (h 0.05) are two bodies without merging and one with merge_factor 1: the gap's
+    void triangles join, the volume grows by the gap's area 0.5 × 0.01 = 5e-3 (within 1 %: the Delaunay
+    triangles of the gap cover it exactly, the blocks' nodes being aligned), reported as volume_merged;
+    the mesh is valid, one boundary loop, min shape > 0.3."""
+    h, gap = 0.05, 0.01
+    mesh = two_blocks(gap, h)
+    apart, rep0 = remesh(copy_mesh(mesh), h)
+    assert _loops(apart) == 2 and rep0.volume_merged == 0.0
+    joined, rep = remesh(copy_mesh(mesh), h, merge_factor=1.0)
+    joined.check()
+    assert _loops(joined) == 1
+    assert rep.volume_merged == pytest.approx(0.5 * gap, rel=0.01)
+    assert rep.volume_change == pytest.approx(rep.volume_merged, rel=1e-9)
+    assert rep.quality["inverted"] == 0 and rep.quality["min_shape"] > 0.3
+
+
+def test_merging_leaves_wide_gaps_dents_and_obstacles():
+    """Not merged: a gap wider than merge_factor · h (0.06 at h 0.05), the 3h-wide notch of a block (a dent of
+    one portion), and a narrow gap blocked by an obstacle (a tool in the gap)."""
+    h = 0.05
+    wide, rep = remesh(two_blocks(0.06, h), h, merge_factor=1.0)
+    assert _loops(wide) == 2 and rep.volume_merged == 0.0
+    _, rep = remesh(notched_block(h), h, merge_factor=1.0)
+    assert rep.volume_merged == 0.0
+    blocked, rep = remesh(two_blocks(0.01, h), h, merge_factor=1.0,
+                          obstacles=[lambda p: (p[:, 0] > 0.499) & (p[:, 0] < 0.511)])
+    assert _loops(blocked) == 2 and rep.volume_merged == 0.0
+
+
+def test_merging_fills_an_enclosed_pocket_only_when_small():
+    """A block (h 0.05) with a hole cut out of its triangles: a pocket of area < (merge_factor h)^2 is filled
+    (the enclosed-pocket rule) and the volume created is exactly its area; a larger one (radius 0.08) stays."""
+    h = 0.05
+    block = rectangle(0.5, 0.5, h, comm=SELF)
+    centroids = block.points[block.triangles].mean(axis=1)
+    distance = np.hypot(*(centroids - 0.25).T)
+    for radius, filled in ((0.02, True), (0.08, False)):
+        cut = distance < radius
+        triangles = block.triangles[~cut]
+        edges = boundary_edges_of(triangles)
+        holed = ParticleMesh(block.points.copy(), triangles, edges, np.full(len(edges), FREE_SURFACE, np.int32),
+                             block.particle_id.copy())
+        hole = triangle_volumes(block.points, block.triangles[cut]).sum()
+        assert 0.0 < hole
+        out, rep = remesh(holed, h, merge_factor=1.0)
+        out.check()
+        if filled:
+            assert hole < h**2
+            assert _loops(out) == 1 and rep.volume_merged == pytest.approx(hole, rel=1e-6)
+        else:
+            assert hole > h**2
+            assert _loops(out) == 2 and rep.volume_merged == 0.0

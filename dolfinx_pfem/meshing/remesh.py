@@ -252,6 +252,8 @@ class RemeshReport:
     volume_collapse: float = 0.0
     volume_created: float = 0.0
     volume_lost: float = 0.0
+    volume_merged: float = 0.0
+    merged_triangles: int = 0
     inverted_before: int = 0
     quality_before: dict = field(default_factory=dict)
     quality: dict = field(default_factory=dict)
@@ -746,6 +748,102 @@ def _classify(S, NB, edges, Bx, good):
     return (cin & ~cout)[lab], (cin & cout)[lab], missing
 
 
+#: Merging: two boundary nodes of one loop are of different portions when at least this many boundary edges
+#: apart along it (three consecutive nodes of a concave stretch are 2 apart: a dent, never filled).
+MERGE_CHAIN_GAP = 4
+
+
+def _loop_positions(Bx, n):
+    """Loop label and position along its loop of every node of the oriented boundary ``Bx`` (rows of ``n``
+    nodes); ``(-1, 0)`` off the boundary.  Returns ``(loop (n,), position (n,), loop_length (loops,))``.
+    Positions are list-ranked by pointer doubling (no loop over nodes); at a node where two loops touch
+    (non-manifold) the walk follows one of its outgoing edges."""
+    loop = np.full(n, -1, dtype=np.int64)
+    pos = np.zeros(n, dtype=np.int64)
+    if Bx.shape[0] == 0:
+        return loop, pos, np.zeros(0, np.int64)
+    g = coo_matrix((np.ones(Bx.shape[0]), (Bx[:, 0], Bx[:, 1])), shape=(n, n))
+    _, lab = connected_components(g, directed=False)
+    on = np.zeros(n, dtype=bool)
+    on[Bx.reshape(-1)] = True
+    nxt = np.full(n, -1, dtype=np.int64)
+    nxt[Bx[:, 0]] = Bx[:, 1]
+    nodes = np.nonzero(on)[0]
+    labels, loop_of = np.unique(lab[nodes], return_inverse=True)
+    loop[nodes] = loop_of
+    start = np.full(labels.size, n, dtype=np.int64)
+    np.minimum.at(start, loop_of, nodes)
+    succ = nxt.copy()
+    succ[np.isin(succ, start)] = -1                 # cut every loop just before its start node
+    dist = np.where(on & (succ >= 0), 1, 0).astype(np.int64)
+    for _ in range(int(np.ceil(np.log2(max(nodes.size, 2)))) + 1):
+        go = succ >= 0
+        dist[go] += dist[succ[go]]
+        succ[go] = succ[succ[go]]
+    length = np.bincount(loop_of, minlength=labels.size).astype(np.int64)
+    pos[nodes] = length[loop_of] - 1 - dist[nodes]
+    return loop, pos, length
+
+
+def _merge_triangles(Y, S, NB, area, kept, good, real, Bx, h_of, merge_factor, insert_factor, obstacles):
+    """The void triangles that join the material where two boundary portions meet (DESIGN §6: falling material
+    landing on the bed, closing a slit or a crater), as a mask over ``S``.
+
+    A void triangle (real, not flat, not kept) is merged when (1) it spans a gap narrower than
+    ``merge_factor * h`` (its smallest altitude), is no larger than a mesh element (longest edge below
+    ``insert_factor * h``) and two of its vertices are of different boundary portions (:data:`MERGE_CHAIN_GAP`),
+    or (2) it belongs to a void pocket enclosed by material (its void component touches no ghost triangle)
+    of area below ``(merge_factor * h)**2``; in both cases only if no centroid or edge midpoint lies inside
+    an obstacle.  Merged volume is material created: the caller reports it."""
+    m = S.shape[0]
+    void = real & good & ~kept
+    merged = np.zeros(m, dtype=bool)
+    if not void.any():
+        return merged
+    loop, pos, length = _loop_positions(Bx, Y.shape[0])
+    V = S[void]
+    cen = Y[V].mean(axis=1)
+    h = h_of(cen)
+    longest = np.sqrt(((Y[V[:, [1, 2, 0]]] - Y[V]) ** 2).sum(axis=2)).max(axis=1)
+    far = np.zeros(V.shape[0], dtype=bool)
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        u, v = V[:, i], V[:, j]
+        same = (loop[u] == loop[v]) & (loop[u] >= 0)
+        d = np.abs(pos[u] - pos[v])
+        d = np.minimum(d, np.where(same, length[np.maximum(loop[u], 0)] - d, 0))
+        far |= ~same | (d >= MERGE_CHAIN_GAP)
+    width = 2.0 * area[void] / longest
+    bridge = far & (width < merge_factor * h) & (longest < insert_factor * h)
+    merged[np.nonzero(void)[0][bridge]] = True
+    # enclosed pockets: components of the remaining non-kept real triangles (flat ones included, so a pocket
+    # that reaches the outside through a flat triangle is open) that touch no ghost triangle
+    rest = real & ~kept & ~merged
+    rows = np.repeat(np.arange(m), 3)
+    nb = NB.reshape(-1)
+    link = rest[rows] & (nb >= 0) & rest[np.maximum(nb, 0)]
+    g = coo_matrix((np.ones(int(link.sum()), dtype=np.int8), (rows[link], nb[link])), shape=(m, m)).tocsr()
+    ncomp, lab = connected_components(g, directed=False)
+    opens = rest[rows] & ((nb < 0) | ~real[np.maximum(nb, 0)])
+    open_comp = np.bincount(lab[rows[opens]], minlength=ncomp) > 0
+    flat_comp = np.bincount(lab[rest & ~good], minlength=ncomp) > 0
+    comp_area = np.bincount(lab[rest], weights=area[rest], minlength=ncomp)
+    comp_h = np.zeros(ncomp)
+    np.maximum.at(comp_h, lab[rest], h_of(Y[S[rest]].mean(axis=1)))
+    small = ~open_comp & ~flat_comp & (comp_area < (merge_factor * comp_h) ** 2)
+    merged |= rest & small[lab]
+    if obstacles and merged.any():
+        idx = np.nonzero(merged)[0]
+        T3 = Y[S[idx]]
+        probes = np.concatenate([T3.mean(axis=1), 0.5 * (T3 + T3[:, [1, 2, 0]]).reshape(-1, 2)])
+        blocked = np.zeros(probes.shape[0], dtype=bool)
+        for inside_obstacle in obstacles:
+            blocked |= np.asarray(inside_obstacle(probes), dtype=bool).reshape(-1)
+        k = idx.size
+        hit = blocked[:k] | blocked[k:].reshape(k, 3).any(axis=1)
+        merged[idx[hit]] = False
+    return merged
+
+
 # ============================================================================ smoothing
 def _shape_of(coords):
     """Knupp shape of triangles given as ``(K, 3, 2)`` coordinates."""
@@ -881,7 +979,8 @@ def remesh(particles: ParticleMesh, target_size, *, sinks: Sequence[Callable] | 
            sink_rule: str = "node", sink_marker: int = FREE_SURFACE,
            remove_factor: float = 0.5, boundary_factor: float = 0.25, insert_factor: float = 1.5,
            corner_angle: float = 30.0, smooth_quality: float = 0.7, smoothing_iterations: int = 6,
-           max_rounds: int = 12) -> tuple[ParticleMesh, RemeshReport]:
+           max_rounds: int = 12, merge_factor: float = 0.0,
+           obstacles: Sequence[Callable] = ()) -> tuple[ParticleMesh, RemeshReport]:
     """One PFEM remesh of ``particles`` (moved nodes, old connectivity); see the module doc.
 
     Args:
@@ -910,6 +1009,12 @@ def remesh(particles: ParticleMesh, target_size, *, sinks: Sequence[Callable] | 
         smooth_quality: triangles with a shape metric below ``max(smooth_quality, min_quality)``
             have their free nodes smoothed, for at most ``smoothing_iterations`` sweeps.
         max_rounds: Delaunay rounds (boundary recovery and up to 3 insertion rounds).
+        merge_factor: material-surface merging (0: off): a void triangle of element size joins the material
+            when it spans a gap narrower than ``merge_factor * h`` between two boundary portions (vertices at
+            least :data:`MERGE_CHAIN_GAP` boundary edges apart, or on different loops), and so do enclosed void
+            pockets of area below ``(merge_factor * h)**2``; see :func:`_merge_triangles`.
+        obstacles: predicates ``(N, 2) points -> (N,) bool``, true inside rigid bodies (tools at the remesh
+            time): no merged triangle has its centroid or an edge midpoint there.
 
     Returns:
         ``(ParticleMesh, RemeshReport)``.
@@ -1176,6 +1281,13 @@ def remesh(particles: ParticleMesh, target_size, *, sinks: Sequence[Callable] | 
             inside[conflict] = locator().locate(cen) >= 0
             rep.located_fallback = int(conflict.sum())
         kept = inside & good
+        if merge_factor > 0.0:
+            merged = _merge_triangles(Y, S, NB, area, kept, good, (S >= NG).all(axis=1), Bx, h_of,
+                                      merge_factor, insert_factor, obstacles)
+            vm = area[merged] if not axisymmetric else 2.0 * np.pi * area[merged] * Y[S[merged], 0].mean(axis=1)
+            rep.volume_merged = float(vm.sum())
+            rep.merged_triangles = int(merged.sum())
+            kept = kept | merged
     else:
         cen = Y[S].mean(axis=1)
         in_old = locator().locate(cen) >= 0
