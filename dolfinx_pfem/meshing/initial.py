@@ -22,6 +22,7 @@ Markers (shared by all builders): :data:`AXIS` = 1 (``r = 0`` / left side), :dat
 
 from __future__ import annotations
 
+import math
 import signal
 from typing import Iterable, Sequence
 
@@ -98,10 +99,12 @@ def _as_features(fine_near) -> tuple[list[tuple[float, float]], list[tuple[tuple
 def polygon(vertices: Sequence[Sequence[float]], markers: Sequence[int], size: float, *,
             fine_size: float | None = None, fine_near: Iterable | None = None,
             fine_distance: float = 0.0, transition: float | None = None,
+            holes: Sequence[Sequence[Sequence[float]]] = (), hole_marker: int = FREE_SURFACE,
             comm=None, name: str = "polygon") -> ParticleMesh:
     """Mesh the counter-clockwise polygon ``vertices`` (side ``i`` joins vertex ``i`` to ``i+1``
     and carries ``markers[i]``); the general builder behind :func:`rectangle`, :func:`silo_fill`
-    and :func:`column`.
+    and :func:`column`. ``holes``: polygons (either orientation) cut out of it, inside it and apart from each
+    other, their sides marked ``hole_marker``.
 
     ``fine_near`` lists points ``(x, y)`` and/or segments ``((x0, y0), (x1, y1))``: the size is
     ``fine_size`` within ``fine_distance`` of them and grows linearly to ``size`` over
@@ -116,6 +119,9 @@ def polygon(vertices: Sequence[Sequence[float]], markers: Sequence[int], size: f
     closed = np.vstack([v, v[:1]])
     if 0.5 * np.sum(closed[:-1, 0] * closed[1:, 1] - closed[1:, 0] * closed[:-1, 1]) <= 0:
         raise ValueError("polygon vertices must run counter-clockwise")
+    hole_vertices = [np.asarray(h, dtype=np.float64).reshape(-1, 2) for h in holes]
+    if any(h.shape[0] < 3 for h in hole_vertices):
+        raise ValueError("every hole needs >= 3 vertices")
     if _rank(comm) != 0:
         return ParticleMesh.empty()
     pts_f, segs_f = _as_features(fine_near)
@@ -134,7 +140,14 @@ def polygon(vertices: Sequence[Sequence[float]], markers: Sequence[int], size: f
         n = len(ptags)
         ctags = [geo.addLine(ptags[i], ptags[(i + 1) % n]) for i in range(n)]
         loop = geo.addCurveLoop(ctags)
-        surf = geo.addPlaneSurface([loop])
+        hole_loops, hole_sides = [], []          # hole sides: (curve tag, start, end) for the snapping below
+        for hv in hole_vertices:
+            htags = [geo.addPoint(x, y, 0.0, size) for x, y in hv]
+            k = len(htags)
+            curves = [geo.addLine(htags[i], htags[(i + 1) % k]) for i in range(k)]
+            hole_loops.append(geo.addCurveLoop(curves))
+            hole_sides += [(curves[i], hv[i], hv[(i + 1) % k], htags[i]) for i in range(k)]
+        surf = geo.addPlaneSurface([loop, *hole_loops])
 
         # features for the Distance field: reuse polygon vertices/sides that coincide
         def point_tag(x, y):
@@ -149,8 +162,9 @@ def polygon(vertices: Sequence[Sequence[float]], markers: Sequence[int], size: f
                     if {ptags[i], ptags[(i + 1) % n]} == {ta, tb}]
             fcurves.append(same[0] if same else geo.addLine(ta, tb))
         geo.synchronize()
-        for m in np.unique(mk):
-            gmsh.model.addPhysicalGroup(1, [ctags[i] for i in range(n) if mk[i] == m], int(m))
+        curve_marker = [(ctags[i], int(mk[i])) for i in range(n)] + [(c, int(hole_marker)) for c, *_ in hole_sides]
+        for m in sorted({marker for _, marker in curve_marker}):
+            gmsh.model.addPhysicalGroup(1, [c for c, marker in curve_marker if marker == m], m)
         gmsh.model.addPhysicalGroup(2, [surf], 1)
 
         field = gmsh.model.mesh.field
@@ -182,18 +196,19 @@ def polygon(vertices: Sequence[Sequence[float]], markers: Sequence[int], size: f
         lookup[tags] = np.arange(tags.size)
 
         # snap nodes that lie on a side exactly onto it (gmsh's parametric nodes may be off by ulps)
-        for i in range(n):
-            ntags, _, _ = gmsh.model.mesh.getNodes(1, ctags[i], includeBoundary=True)
+        sides = [(ctags[i], v[i], v[(i + 1) % n], ptags[i], int(mk[i])) for i in range(n)]
+        sides += [(c, a, b, t, int(hole_marker)) for c, a, b, t in hole_sides]
+        for curve, p0, p1, _, _ in sides:
+            ntags, _, _ = gmsh.model.mesh.getNodes(1, curve, includeBoundary=True)
             rows = lookup[np.asarray(ntags, dtype=np.int64)]
-            p0, p1 = v[i], v[(i + 1) % n]
             d = p1 - p0
             t = np.clip(((xy[rows] - p0) @ d) / (d @ d), 0.0, 1.0)
             xy[rows] = p0 + t[:, None] * d
             xy[rows[t == 0.0]] = p0
             xy[rows[t == 1.0]] = p1
-        for i in range(n):                       # vertices exactly
-            ntags, _, _ = gmsh.model.mesh.getNodes(0, ptags[i])
-            xy[lookup[np.asarray(ntags, dtype=np.int64)]] = v[i]
+        for _, p0, _, vertex, _ in sides:        # vertices exactly
+            ntags, _, _ = gmsh.model.mesh.getNodes(0, vertex)
+            xy[lookup[np.asarray(ntags, dtype=np.int64)]] = p0
 
         etypes, _, enodes = gmsh.model.mesh.getElements(2, surf)
         if list(etypes) != [2]:
@@ -201,14 +216,14 @@ def polygon(vertices: Sequence[Sequence[float]], markers: Sequence[int], size: f
         tri = lookup[np.asarray(enodes[0], dtype=np.int64)].reshape(-1, 3)
 
         side_of = {}
-        for i in range(n):
-            et, _, en = gmsh.model.mesh.getElements(1, ctags[i])
+        for curve, _, _, _, marker in sides:
+            et, _, en = gmsh.model.mesh.getElements(1, curve)
             for typ, nodes in zip(et, en):
                 if typ != 1:
                     raise RuntimeError(f"unexpected 1-D element type {typ}")
                 e = np.sort(lookup[np.asarray(nodes, dtype=np.int64)].reshape(-1, 2), axis=1)
                 for a, b in e:
-                    side_of[(int(a), int(b))] = int(mk[i])
+                    side_of[(int(a), int(b))] = marker
     finally:
         gmsh.finalize()
 
@@ -309,7 +324,8 @@ def _drum_boundary_radius(phi: np.ndarray, radius: float, lifter_angles: np.ndar
 
 
 def mill_charge_outline(radius: float, filling: float, lifters: int, lifter_diameter: float, size: float, *,
-                        phase: float = 0.0, surface=None) -> tuple[np.ndarray, np.ndarray, float]:
+                        phase: float = 0.0, surface=None, extra_area: float = 0.0) -> tuple[np.ndarray, np.ndarray,
+                                                                                          float]:
     """The charge of a mill at rest: the free region of the drum (shell of ``radius`` minus ``lifters`` discs of
     ``lifter_diameter`` centred on the shell at angles ``phase + 2πk/N``, centre at the origin) below a level
     free surface ``y = level``, with ``level`` chosen so that the charge's area is ``filling · π radius²`` (the
@@ -321,7 +337,8 @@ def mill_charge_outline(radius: float, filling: float, lifters: int, lifter_diam
     corners the remesher never moves, which end up side by side as the charge turns, leaving a sliver element
     that shrinks the adaptive Δt) and ``level`` (m). ``surface``, optional ``points -> (signed
     distance, normal)`` of the actual free region (a drum with filleted lifters, `tools.Drum.evaluate`): outline
-    points outside it are moved onto it.
+    points outside it are moved onto it. ``extra_area`` (m²) is added to the area below the level (the rods'
+    holes that :func:`mill_charge` cuts out, so that the sand still fills ``filling``).
     """
     R, h = float(radius), float(size)
     if not 0.0 < filling < 1.0:
@@ -354,7 +371,7 @@ def mill_charge_outline(radius: float, filling: float, lifters: int, lifter_diam
         x, y = poly[:, 0], poly[:, 1]
         return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
 
-    target = float(filling) * np.pi * R * R
+    target = float(filling) * np.pi * R * R + float(extra_area)
     low, high = -R * (1.0 - 1e-9), R * (1.0 - 1e-9)
     for _ in range(60):
         level = 0.5 * (low + high)
@@ -378,10 +395,73 @@ def mill_charge_outline(radius: float, filling: float, lifters: int, lifter_diam
     return outline, np.full(outline.shape[0], FREE_SURFACE, dtype=np.int32), float(level)
 
 
+def rod_hole(radius: float, size: float) -> np.ndarray:
+    """The polygon cut out of the charge for a rod of ``radius``: about ``size``-long sides (at least 8), its
+    vertices on the rod's circle, where the nodal contact sees them (vertices pushed out to make the sides
+    tangent would leave the nodes a gap, and the rod sinks until two of them touch: 0.8 mm for r = 15 mm and
+    10 mm sides, measured). CCW, centred at 0."""
+    sides = max(8, int(math.ceil(2.0 * math.pi * radius / size)))
+    angle = 2.0 * np.pi * np.arange(sides) / sides
+    return radius * np.column_stack([np.cos(angle), np.sin(angle)])
+
+
+def polygon_area(poly: np.ndarray) -> float:
+    """Signed area of a polygon (positive counter-clockwise), m²."""
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def place_rods(outline: np.ndarray, radii: Sequence[float], clearance: float) -> np.ndarray:
+    """Centres ``(len(radii), 2)`` for rods inside the charge ``outline``: every rod at least ``clearance`` from
+    the outline and from every other rod, the largest first, each at the free candidate nearest the charge's
+    centroid (a hexagonal grid of candidates, ``clearance/2`` apart). Deterministic.
+
+    Raises:
+        ValueError: when the rods do not fit.
+    """
+    from matplotlib.path import Path as MplPath
+
+    radii = np.asarray(radii, dtype=float)
+    lo, hi = outline.min(axis=0), outline.max(axis=0)
+    pitch = 0.5 * clearance
+    rows = np.arange(lo[1], hi[1], pitch * math.sqrt(3.0) / 2.0)
+    columns = np.arange(lo[0], hi[0], pitch)
+    grid = np.concatenate([np.column_stack([columns + (k % 2) * pitch / 2, np.full(columns.size, y)])
+                           for k, y in enumerate(rows)])
+    grid = grid[MplPath(outline).contains_points(grid)]
+    a, b = outline, np.roll(outline, -1, axis=0)
+    ab = b - a
+    t = np.clip(np.einsum("ijk,jk->ij", grid[:, None, :] - a[None], ab) / np.einsum("ij,ij->i", ab, ab), 0.0, 1.0)
+    to_outline = np.hypot(*(grid[:, None, :] - a[None] - t[..., None] * ab[None]).transpose(2, 0, 1)).min(axis=1)
+    centroid = outline.mean(axis=0)
+    order = np.argsort(np.hypot(*(grid - centroid).T), kind="stable")
+    grid, to_outline = grid[order], to_outline[order]
+    centres = np.full((radii.size, 2), np.nan)
+    placed = []
+    for k in np.argsort(-radii, kind="stable"):
+        free = to_outline >= radii[k] + clearance
+        for j in placed:
+            free &= np.hypot(*(grid - centres[j]).T) >= radii[k] + radii[j] + clearance
+        if not free.any():
+            raise ValueError(f"the rods do not fit in the charge: rod {k + 1} of {radii.size} (radius "
+                             f"{radii[k]:g} m) finds no place {clearance:g} m clear of the others and the surface")
+        centres[k] = grid[np.argmax(free)]
+        placed.append(k)
+    return centres
+
+
 def mill_charge(radius: float, filling: float, lifters: int, lifter_diameter: float, size: float, *,
-                phase: float = 0.0, surface=None, comm=None) -> tuple[ParticleMesh, float]:
-    """The mill charge of :func:`mill_charge_outline` meshed at ``size``; returns the particles (empty off rank
-    0) and the level of its free surface, m."""
+                phase: float = 0.0, surface=None, rods: Sequence[float] = (), rod_clearance: float | None = None,
+                comm=None) -> tuple[ParticleMesh, float, np.ndarray]:
+    """The mill charge of :func:`mill_charge_outline` meshed at ``size``, with a hole (:func:`rod_hole`) for
+    every rod of radius in ``rods`` placed by :func:`place_rods` (``rod_clearance``, default 2 sizes, from the
+    surface and each other); the sand's area stays ``filling · π radius²``. Returns the particles (empty off
+    rank 0), the level of the free surface (m) and the rods' centres ``(len(rods), 2)``."""
+    holes = [rod_hole(r, size) for r in rods]
     outline, markers, level = mill_charge_outline(radius, filling, lifters, lifter_diameter, size, phase=phase,
-                                                  surface=surface)
-    return polygon(outline, markers, size, comm=comm, name="mill_charge"), level
+                                                  surface=surface, extra_area=sum(map(polygon_area, holes)))
+    clearance = 2.0 * size if rod_clearance is None else float(rod_clearance)
+    centres = place_rods(outline, rods, clearance) if len(rods) else np.empty((0, 2))
+    particles = polygon(outline, markers, size, holes=[c + h for c, h in zip(centres, holes)], comm=comm,
+                        name="mill_charge")
+    return particles, level, centres
