@@ -28,6 +28,7 @@ from dolfinx.fem import petsc as fem_petsc
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.errors import SimulationError
 from dolfinx_pfem.contact import ContactState
+from dolfinx_pfem.rods import RodCoupling
 from dolfinx_pfem.forms import mixed_up
 from dolfinx_pfem.forms.contact import contact_residual
 from dolfinx_pfem.forms.kinematics import Kinematics, tensor_from_vector4
@@ -111,12 +112,13 @@ class StepTimings:
     solve: float = 0.0
     material: float = 0.0
     other: float = 0.0
+    rods: float = 0.0
     steps: int = 0
     iterations: int = 0
 
     def as_dict(self) -> dict:
         return {"assemble_s": self.assemble, "solve_s": self.solve, "material_s": self.material,
-                "other_s": self.other, "steps": self.steps, "linear_solves": self.iterations}
+                "other_s": self.other, "rods_s": self.rods, "steps": self.steps, "linear_solves": self.iterations}
 
 
 @dataclass
@@ -149,15 +151,18 @@ class MixedStep:
         contact_penalty: Nitsche parameter γ0 (γ = γ0 E/h).
         contact_recovery_speed: largest speed, m/s, at which a penetration is pushed back out (None: all of it
             in one step); see `contact.ContactState`.
+        rods: free rods among the tools (`rods.RodSystem`), solved with the step (Impl-Ex only), or None.
     """
 
     def __init__(self, msh, facet_tags, model: str, material: mat.DruckerPrager, density: float, gravity: float,
                  dirichlet: list[DirichletCondition], petsc_options: dict | None = None, stabilised: bool = True,
                  scheme: str = "implex", integrator: Integrator | None = None, max_iterations: int = 25,
                  tolerance: float = 1e-6, tools=None, contact_penalty: float = 10.0,
-                 contact_recovery_speed: float | None = None):
+                 contact_recovery_speed: float | None = None, rods=None):
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
+        if rods is not None and (scheme != "implex" or tools is None):
+            raise ValueError("free rods need the implex scheme and tools (they are tools)")
         self.msh = msh
         self.scheme = scheme
         self.integrator = integrator or Integrator()
@@ -261,6 +266,7 @@ class MixedStep:
                                           stabilised)
         weight = self.kinematics.volume_weight()
         self.contact = None
+        self.rods = None
         if tools is not None:
             # The deviator in the contact traction is evaluated at facet vertices: its hoop strain uses the cell's
             # centroid radius (finite on the axis; the bulk's deviatoric work is at the centroid anyway).
@@ -269,9 +275,12 @@ class MixedStep:
             shear = c.shear_modulus
             young = 9.0 * self.bulk_modulus * shear / (3.0 * self.bulk_modulus + shear)
             self.contact = ContactState(msh, tools, contact_penalty, young, contact_recovery_speed)
-            residual += contact_residual(weight, msh, increment, pressure, facet_deviatoric, test[0],
-                                         self.contact.coefficients, frozen=scheme == "implex")
+            contact_part = contact_residual(weight, msh, increment, pressure, facet_deviatoric, test[0],
+                                            self.contact.coefficients, frozen=scheme == "implex")
+            residual += contact_part
             self.contact.build_forms(weight, increment, pressure, facet_deviatoric, frozen=scheme == "implex")
+            if rods is not None:
+                self.rods = RodCoupling(self, rods, contact_part)
         jacobian = ufl.derivative(residual, self.solution, ufl.TrialFunction(self.W))
         # Powers of the step at its solution (v = Δu/Δt on Ω_n), for the energy balance of `commit`.
         dx = ufl.Measure("dx", domain=msh)
@@ -519,6 +528,12 @@ class MixedStep:
             iterations = 1
             if reason < 0:
                 return self._verdict(f"linear solver failed (KSP reason {reason})")
+            if self.rods is not None:
+                t_rods = time.perf_counter()
+                failure = self.rods.solve(dt)
+                self.timings.rods += time.perf_counter() - t_rods
+                if failure:
+                    return self._verdict(failure)
         else:
             u_dofs = np.concatenate([self.node_ux, self.node_uy])
             guess[u_dofs] = dt * self.old.x.array[u_dofs]
@@ -581,6 +596,8 @@ class MixedStep:
         if self.contact is not None:
             self.contact_forces = self.contact.nodal_forces() if store_reactions else None
             self.contact.update_status()
+        if self.rods is not None:
+            self.rods.commit(dt)
         self.deviator.x.array[:] = update.deviatoric_stress.ravel()
         self.multiplier.x.array[:] = update.multiplier
         self.plastic_factor.x.array[:] = update.plastic_factor

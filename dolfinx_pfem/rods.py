@@ -1,0 +1,306 @@
+"""Free rigid rods in the material: disks moved by the contact tractions of the material, gravity and their
+collisions with a wall tool (the drum) and each other, solved together with the continuum's Impl-Ex step.
+
+Why monolithic. A rod is a `tools.Disk` in Nitsche contact with the material (the rod as a moving tool). Moving
+it with the force of the previous step (staggered) is unstable: within one step the elastic material around a
+rod responds with far more mass than the rod's (the pressure wave crosses the charge in ~2 ms), so the rod's
+explicit update over-corrects and grows (measured before: unstable at Δt = 1 ms in the mill). Here the rod's
+increment q = (ΔX, ΔY, Δθ) over the step is an unknown of the step:
+
+- The Impl-Ex step is linear, and q enters it only through two nodal fields of the contact (on the nodes whose
+  closest tool is the rod): the gap, by −n·ΔX, and the tool's surface displacement, by ΔX + Δθ e_z × (x_s − c).
+  So the material's solution is x(q) = x₀ + Σ_l S_l (q_l − q̂_l), q̂ = Δt (v_n, ω_n) the prediction the contact
+  data were set for, with S_l = −A⁻¹ ∂F/∂q_l: one vector assembly (of the contact terms only) and one back
+  substitution with the step's factorised matrix per rod and component.
+- The material's load on the rods (force, torque about the centre; per metre of depth, from the consistent nodal
+  contact forces) is affine in x and q: L(q) = L₀ + K (q − q̂), K by one boundary assembly per column.
+- Each rod obeys backward Euler, the continuum's own integrator: m (q_t/Δt − v_n)/Δt = L_t + m g and
+  I (q_θ/Δt − ω_n)/Δt = L_θ, i.e. (M/Δt² − K) q = L₀ − K q̂ + M v_n/Δt + M g.
+- Collisions: no rod enters the wall tool nor another rod at the end of the step, linearised about the
+  prediction: d_w(ĉ) + n_w·(q_t − q̂_t) ≥ r and |ĉ_i − ĉ_j| + e_ij·(Δq_i − Δq_j) ≥ r_i + r_j. An active-set solve of
+  the small dense system with these as equalities (multipliers ≥ 0: pushes, never pulls) makes the impacts
+  perfectly inelastic in the normal direction and frictionless; the rods' friction comes from the material.
+
+Units: m, s, kg per metre of depth (plane strain); forces N/m, torques N·m/m. Angles counter-clockwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import ufl
+from dolfinx import fem
+from dolfinx.fem import petsc as fem_petsc
+from mpi4py import MPI
+from petsc4py import PETSc
+
+#: Components of a rod's increment q: translation x, translation y, rotation.
+COMPONENTS = 3
+#: Pairs (rod–wall, rod–rod) farther apart than this many rod radii plus their predicted travel are not checked.
+COLLISION_MARGIN = 0.5
+#: Active-set iterations of the collision solve.
+MAX_ACTIVE_SET_ITERATIONS = 30
+
+
+@dataclass
+class RodSystem:
+    """The free rods of a scene: disks of the `ToolSet` the step contacts, moved by `RodCoupling`.
+
+    Attributes:
+        rods: the free `tools.Disk`s (their `mass`, `inertia` per metre of depth: `depth = 1`).
+        tool_index: each rod's index in the `ToolSet` (to find the nodes whose closest tool it is).
+        wall: the tool the rods collide with (the drum; signed distance positive in the free region).
+        gravity: g, m/s², along −y.
+        wall_penetration: deepest penetration of a rod into the wall seen at the end of a step, m.
+        wall_penetration_rel: the same in rod radii (the deepest relative one).
+        overlap: deepest overlap of two rods seen at the end of a step, m.
+    """
+
+    rods: list
+    tool_index: list[int]
+    wall: object
+    gravity: float
+    wall_penetration: float = 0.0
+    wall_penetration_rel: float = 0.0
+    overlap: float = 0.0
+
+    def __post_init__(self):
+        if len(self.rods) != len(self.tool_index):
+            raise ValueError("one tool index per rod")
+        if any(rod.mass is None for rod in self.rods):
+            raise ValueError("every free rod needs a mass (give its density)")
+
+    @property
+    def radii(self) -> np.ndarray:
+        return np.array([rod.radius for rod in self.rods])
+
+    def mass_matrix(self) -> np.ndarray:
+        """Diagonal (m, m, I) per rod, (3R,)."""
+        return np.concatenate([[rod.mass, rod.mass, rod.inertia] for rod in self.rods])
+
+    def predicted_increment(self, dt: float) -> np.ndarray:
+        """q̂ = Δt (v_n, ω_n) per rod, (3R,): the increment the contact data of a step are set for."""
+        return np.concatenate([dt * np.array([*rod.state.velocity, rod.state.angular_velocity])
+                               for rod in self.rods])
+
+    def centres(self, t: float) -> np.ndarray:
+        return np.array([rod.centre(t) for rod in self.rods]).reshape(-1, 2)
+
+    def kinetic_energy(self) -> float:
+        """Σ (m|v|² + I ω²)/2 of the rods, J per metre."""
+        return float(sum(rod.kinetic_energy() for rod in self.rods))
+
+    def potential_energy(self, t: float) -> float:
+        """Σ m g y of the rods, J per metre."""
+        return float(sum(rod.mass * self.gravity * rod.centre(t)[1] for rod in self.rods))
+
+    def moment_of_weight(self, t: float) -> float:
+        """Σ m g x_c: the moment of the rods' weight about the origin, N·m per metre (counter-clockwise positive
+        is −Σ m g x; this is the drum's driving share, positive when the rods sit at x > 0)."""
+        return float(sum(rod.mass * self.gravity * rod.centre(t)[0] for rod in self.rods))
+
+    def advance(self, increment: np.ndarray, dt: float) -> None:
+        """Move the rods by their solved increments q (3R,) over `dt`: backward Euler velocities q/Δt."""
+        for rod, q in zip(self.rods, increment.reshape(-1, COMPONENTS)):
+            s = rod.state
+            s.velocity = q[:2] / dt
+            s.angular_velocity = float(q[2] / dt)
+            s.position = s.position + q[:2]
+            s.angle = s.angle + float(q[2])
+            s.time = s.time + dt
+        t = self.rods[0].state.time if self.rods else 0.0
+        centres = self.centres(t)
+        if self.rods:
+            depth = self.radii - self.wall.distance(centres, t)
+            self.wall_penetration = max(self.wall_penetration, float(depth.max()))
+            self.wall_penetration_rel = max(self.wall_penetration_rel, float((depth / self.radii).max()))
+            gap = _pair_distances(centres) - (self.radii[:, None] + self.radii[None, :])
+            np.fill_diagonal(gap, np.inf)
+            self.overlap = max(self.overlap, float(-gap.min()) if len(self.rods) > 1 else 0.0)
+
+
+def _pair_distances(centres: np.ndarray) -> np.ndarray:
+    return np.hypot(*(centres[:, None, :] - centres[None, :, :]).transpose(2, 0, 1))
+
+
+class RodCoupling:
+    """The rods' share of one `solver.MixedStep` (one mesh): sensitivities, loads, the coupled solve.
+
+    Args:
+        step: the step (its solution, factorised matrix, Dirichlet conditions and `ContactState`).
+        system: the `RodSystem`.
+        contact_residual: the contact terms of the step's residual (UFL form; linear in the gap and the tool
+            increment fields under Impl-Ex).
+    """
+
+    def __init__(self, step, system: RodSystem, contact_residual):
+        self.step = step
+        self.system = system
+        contact = step.contact
+        c = contact.coefficients
+        self.gap_direction = fem.Function(contact.Q, name="rod_gap_direction")
+        self.tool_direction = fem.Function(contact.V, name="rod_tool_direction")
+        sensitivity = ufl.derivative(contact_residual, c.gap, self.gap_direction) \
+            + ufl.derivative(contact_residual, c.tool_increment, self.tool_direction)
+        self.sensitivity = fem.form(sensitivity)
+        self.vector = fem_petsc.create_vector(self.sensitivity)
+        self.response = step.solution.vector.duplicate()
+        self.owned = step.msh.geometry.index_map().size_local
+        self.increment = None
+
+    # ------------------------------------------------------------------ pieces
+    def _directions(self, normal: np.ndarray, mine: np.ndarray, radius: float, component: int):
+        """Nodal changes of (gap, tool increment) per unit q_component of one rod, on the nodes it is closest to."""
+        gap = np.zeros(mine.size)
+        tool = np.zeros((mine.size, 2))
+        if component < 2:
+            gap[mine] = -normal[mine, component]
+            tool[mine, component] = 1.0
+        else:
+            tool[mine, 0] = -radius * normal[mine, 1]
+            tool[mine, 1] = radius * normal[mine, 0]
+        return gap, tool
+
+    def _set_fields(self, gap: np.ndarray, tool: np.ndarray, target_gap, target_tool) -> None:
+        contact = self.step.contact
+        target_gap.x.array[contact.q_dof] = gap
+        for k in range(2):
+            target_tool.x.array[2 * contact.v_dof + k] = tool[:, k]
+
+    def _solution_response(self) -> np.ndarray:
+        """S = −A⁻¹ ∂F/∂q for the directions currently set (local array of the solution's layout)."""
+        step = self.step
+        with self.vector.localForm() as local:
+            local.set(0.0)
+        fem_petsc.assemble_vector(self.vector, self.sensitivity)
+        self.vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        fem_petsc.set_bc(self.vector, step.bcs, scale=0.0)
+        step.ksp.solve(self.vector, self.response)
+        self.response.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        with self.response.localForm() as local:
+            return -local.array.copy()
+
+    def _loads(self, t: float) -> np.ndarray:
+        """Load of the material on every rod at the current solution and contact fields: (fx, fy, torque about
+        its centre at t) per rod, (3R,) (collective)."""
+        step, system = self.step, self.system
+        forces = -step.contact.nodal_forces()[: self.owned]          # on the rods
+        x = step.msh.geometry.x[: self.owned, :2]
+        closest = step.contact.closest[: self.owned]
+        local = np.zeros((len(system.rods), COMPONENTS))
+        for r, (rod, index) in enumerate(zip(system.rods, system.tool_index)):
+            mine = closest == index
+            arm = x[mine] - rod.centre(t)
+            f = forces[mine]
+            local[r] = f[:, 0].sum(), f[:, 1].sum(), (arm[:, 0] * f[:, 1] - arm[:, 1] * f[:, 0]).sum()
+        return step.comm.allreduce(local, op=MPI.SUM).ravel()
+
+    # ------------------------------------------------------------------ the coupled solve
+    def solve(self, dt: float) -> str:
+        """Solve the rods with the step (after the material's Impl-Ex solve with the rods at their prediction);
+        updates the step's solution and contact fields to the coupled ones. Returns '' or a failure reason."""
+        step, system = self.step, self.system
+        contact = step.contact
+        c = contact.coefficients
+        t = step.time
+        n_rods = len(system.rods)
+        predicted = system.predicted_increment(dt)
+        base_gap = c.gap.x.array.copy()
+        base_tool = c.tool_increment.x.array.copy()
+        base_solution = step.solution.x.array.copy()
+        normal = c.normal.x.array.reshape(-1, 2)[contact.v_dof]
+        closest = contact.closest
+        in_contact = step.comm.allreduce(np.array([np.count_nonzero(closest[: self.owned] == index)
+                                                   for index in system.tool_index]), op=MPI.SUM)
+
+        loads0 = self._loads(t)
+        gap0 = base_gap[contact.q_dof]
+        tool0 = base_tool.reshape(-1, 2)[contact.v_dof]
+        stiffness = np.zeros((COMPONENTS * n_rods, COMPONENTS * n_rods))
+        columns = []                                   # (column, solution response, gap and tool directions)
+        for r, (rod, index) in enumerate(zip(system.rods, system.tool_index)):
+            if in_contact[r] == 0:
+                continue
+            mine = closest == index
+            for component in range(COMPONENTS):
+                gap, tool = self._directions(normal, mine, rod.radius, component)
+                self._set_fields(gap, tool, self.gap_direction, self.tool_direction)
+                response = self._solution_response()
+                step.solution.x.array[:] = base_solution + response
+                self._set_fields(gap0 + gap, tool0 + tool, c.gap, c.tool_increment)
+                column = COMPONENTS * r + component
+                stiffness[:, column] = self._loads(t) - loads0
+                columns.append((column, response, gap, tool))
+
+        mass = system.mass_matrix()
+        weight = np.tile([0.0, -system.gravity, 0.0], n_rods) * mass
+        lhs = np.diag(mass / dt**2) - stiffness
+        rhs = loads0 - stiffness @ predicted + mass * predicted / dt**2 + weight
+        increment, reason = self._collide(lhs, rhs, predicted, t + dt)
+        if reason:
+            step.solution.x.array[:] = base_solution
+            c.gap.x.array[:] = base_gap
+            c.tool_increment.x.array[:] = base_tool
+            return reason
+        change = increment - predicted
+        solution, gap_nodes, tool_nodes = base_solution.copy(), gap0.copy(), tool0.copy()
+        for column, response, gap, tool in columns:
+            solution += change[column] * response
+            gap_nodes += change[column] * gap
+            tool_nodes += change[column] * tool
+        step.solution.x.array[:] = solution
+        self._set_fields(gap_nodes, tool_nodes, c.gap, c.tool_increment)
+        self.increment = increment
+        return ""
+
+    def _collide(self, lhs: np.ndarray, rhs: np.ndarray, predicted: np.ndarray, t_end: float):
+        """Solve lhs q = rhs + Gᵀλ with G q ≥ h on the active contacts, λ ≥ 0 (active set). Returns (q, reason)."""
+        system = self.system
+        radii = system.radii
+        n_rods = radii.size
+        centres = system.centres(t_end)                   # predicted centres at the end of the step
+        travel = np.hypot(predicted[0::3], predicted[1::3])
+        rows, bounds = [], []
+        distance, wall_normal, _ = system.wall.evaluate(centres, t_end)
+        for r in range(n_rods):
+            if distance[r] - radii[r] < COLLISION_MARGIN * radii[r] + 4.0 * travel[r]:
+                g = np.zeros(COMPONENTS * n_rods)
+                g[3 * r: 3 * r + 2] = wall_normal[r]
+                rows.append(g)
+                bounds.append(radii[r] - distance[r] + wall_normal[r] @ predicted[3 * r: 3 * r + 2])
+        pairs = _pair_distances(centres)
+        for i in range(n_rods):
+            for j in range(i + 1, n_rods):
+                clearance = pairs[i, j] - radii[i] - radii[j]
+                if clearance < COLLISION_MARGIN * min(radii[i], radii[j]) + 4.0 * (travel[i] + travel[j]):
+                    e = (centres[i] - centres[j]) / max(pairs[i, j], 1e-300)
+                    g = np.zeros(COMPONENTS * n_rods)
+                    g[3 * i: 3 * i + 2], g[3 * j: 3 * j + 2] = e, -e
+                    rows.append(g)
+                    bounds.append(radii[i] + radii[j] - pairs[i, j] + g @ predicted)
+        if not rows:
+            return np.linalg.solve(lhs, rhs), ""
+        G, h = np.array(rows), np.array(bounds)
+        active = np.zeros(h.size, dtype=bool)
+        tolerance = 1e-9 * max(float(radii.max()), 1e-12)
+        for _ in range(MAX_ACTIVE_SET_ITERATIONS):
+            Ga = G[active]
+            k = Ga.shape[0]
+            kkt = np.block([[lhs, -Ga.T], [Ga, np.zeros((k, k))]])
+            solution = np.linalg.solve(kkt, np.concatenate([rhs, h[active]]))
+            q, multipliers = solution[: lhs.shape[0]], solution[lhs.shape[0]:]
+            if k and multipliers.min() < 0.0:
+                active[np.flatnonzero(active)[np.argmin(multipliers)]] = False
+                continue
+            violation = h - G @ q
+            violation[active] = -np.inf
+            if violation.max() <= tolerance:
+                return q, ""
+            active[np.argmax(violation)] = True
+        return q, f"rod collisions unresolved after {MAX_ACTIVE_SET_ITERATIONS} active-set iterations"
+
+    def commit(self, dt: float) -> None:
+        """Move the rods by the increments of the accepted step."""
+        self.system.advance(self.increment, dt)
+        self.increment = None
