@@ -1,4 +1,5 @@
-"""Parameter studies of the silo (paper Figs. 5, 6, 9): one case key varied over a list, one run per value.
+"""Parameter studies of the silo (paper Figs. 5, 6, 9) and the mill (Fig. 17): one case key varied over a list,
+one run per value.
 
 ``dolfinx-pfem study NAME [--case CASE] [--out DIR] [--set k=v ...] [--values v1,v2,...]`` runs the study's
 cases sequentially, in-process through :func:`dolfinx_pfem.scenes.run`, each into its own subdirectory of DIR
@@ -16,6 +17,10 @@ Studies (:data:`STUDIES`):
   ρ g (H − z), H the settled fill height.
 - ``silo-wall-pressure`` (Fig. 9b): b1 = 0.2-1.15 with the case's wall friction (b1 ≤ 0.1 fails with an inverted
   element at μ = 0.6), confinement only: wall pressure profiles against Janssen's law with the measured K.
+- ``mill-speed`` (Fig. 17): the lab mill at 35, 65 and 95 % of the critical speed (`[mill] speed_fraction`):
+  mean power and the three torque estimates of the measured revolution against the speed.
+- ``mill-rods`` (Fig. 20): the lab mill without (value 0) and with (value 1) the paper's steel rods,
+  :data:`PAPER_RODS` as `[[mill.rods]]`: the torque over time and the mean power of both.
 
 Rules: every case is loaded and validated before anything is written (bad input: ConfigError, nothing left
 behind); ``--set`` applies to every run after the study's fixed settings, but may not name the varied key (nor
@@ -57,12 +62,13 @@ class Study:
     key: str                                  # "section.key" varied
     values: tuple                             # default values of the varied key
     base: str                                 # default base case
-    stage: str                                # "discharge" or "confinement"
+    stage: str                                # "discharge", "confinement" (silo) or "mill"
     column: str                               # headline-table column of the varied value
     label: Callable[[float], str]             # run subdirectory name
     description: str
     fixed: tuple = field(default=())          # overrides the study applies before the user's --set
     figure_title: str = ""
+    settings: Callable[[float], list] | None = None   # the overrides of one value (default: key = value)
 
 
 #: b1 of silo-hydrostatic. The paper's b1 = 0 does not run here: with a frictionless wall and floor, the node at
@@ -73,6 +79,16 @@ class Study:
 #: At b1 = 0.5 the fill behind a smooth wall stays elastic where it can, with K = K0 = ν/(1 − ν) → 1 as κ grows
 #: (ν → 1/2): the hydrostatic limit is approached through κ, not through b1.
 HYDROSTATIC_B1 = 0.5
+
+
+#: The paper's rod charge of the lab mill (Sect. 3.4.1): 10 rods of 15 mm and 5 of 10 mm, steel.
+PAPER_RODS = "[{diameter = 0.015, count = 10, density = 7850.0}, {diameter = 0.010, count = 5, density = 7850.0}]"
+
+
+def _rods_setting(value: float) -> list:
+    if value not in (0.0, 1.0):
+        raise ConfigError(f"--values: mill-rods takes 0 (no rods) and/or 1 (the paper's rods), got {value!r}")
+    return [f"mill.rods={PAPER_RODS if value else '[]'}"]
 
 
 def _fmt_b1(value: float) -> str:
@@ -92,6 +108,13 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
     Study("silo-wall-pressure", "material.friction", (0.2, 0.5, 0.7, 1.0, 1.15), "silo", "confinement", "b1",
           _fmt_b1, "b1 = 0.2-1.15 with the case's wall friction, confinement only: wall pressure vs Janssen "
                    "(Fig. 9b)"),
+    Study("mill-speed", "mill.speed_fraction", (0.35, 0.65, 0.95), "mill", "mill", "speed_fraction",
+          lambda f: f"speed-{100 * f:.0f}pct",
+          "the lab mill at 35, 65, 95 % of critical speed: mean power and torque estimates vs speed (Fig. 17)"),
+    Study("mill-rods", "mill.rods", (0.0, 1.0), "mill", "mill", "with_rods",
+          lambda v: "rods" if v else "no-rods",
+          "the lab mill without and with 10 rods of 15 mm and 5 of 10 mm (steel): torque and power (Fig. 20)",
+          settings=_rods_setting),
 )}
 
 
@@ -155,14 +178,16 @@ def plan(name: str, base: str | None = None, overrides: Sequence[str] = (), valu
         if label in labels:
             raise ConfigError(f"--values: {study.key} = {value!r} repeats a value (run {label!r})")
         labels.add(label)
-        items = [*study.fixed, *overrides, f"{study.key}={_literal(value)}"]
+        varied = study.settings(value) if study.settings else [f"{study.key}={_literal(value)}"]
+        items = [*study.fixed, *overrides, *varied]
         case = load_case(base, items)
         if study.stage == "confinement":
             items.append(f"time.end={_literal(case.silo.outlet_open_time)}")
         items.append(f'case.name="{study.name}-{label}"')
         case = load_case(base, items)
-        if case.scene != "silo":
-            raise ConfigError(f"--case {base!r}: study {study.name} needs a silo case, got scene {case.scene!r}")
+        scene = "mill" if study.stage == "mill" else "silo"
+        if case.scene != scene:
+            raise ConfigError(f"--case {base!r}: study {study.name} needs a {scene} case, got scene {case.scene!r}")
         if study.stage == "discharge" and case.time.end <= case.silo.outlet_open_time:
             raise ConfigError(f"study {study.name} needs a discharge: [time] end = {case.time.end!r} s must exceed "
                               f"[silo] outlet_open_time = {case.silo.outlet_open_time!r} s")
@@ -237,7 +262,11 @@ def headline(study: Study, value: float, case, summary: dict | None, outdir: Pat
     if study.name == "silo-outlet":
         row = {"outlet_radius_mm": 1000 * value / 2, **row}
     confinement = summary.get("confinement") or {}
-    if study.stage == "discharge":
+    if study.stage == "mill":
+        from dolfinx_pfem.scenes.mill_report import study_row
+
+        row.update(study_row(summary))
+    elif study.stage == "discharge":
         levels = level_count(case)
         low, high = (summary.get("beverloo_band_m3_s") or [float("nan")] * 2)[:2]
         fractions = _nan_list(summary.get("stagnant_fraction"), levels)
@@ -387,7 +416,7 @@ def _json_value(value):
     return value
 
 
-_ECHO = ("volume_flow_rate_m3_s", "mean_stagnant_fraction", "lateral_pressure_ratio", "max_wall_pressure_pa",
+_ECHO = ("mean_power_w", "energy_vs_tractions_rel", "volume_flow_rate_m3_s", "mean_stagnant_fraction", "lateral_pressure_ratio", "max_wall_pressure_pa",
          "hydrostatic_rms_dev_rel", "janssen_rms_dev_rel", "wall_time_s")
 
 
@@ -412,6 +441,13 @@ def study_figures(study: Study, outdir: Path, results) -> list[str]:
     done = [r for r in results if r[3] is not None]
     if not done:
         return []
+    if study.stage == "mill":
+        from dolfinx_pfem.scenes.mill_report import rods_figures, speed_figures
+
+        runs = [(value, summary, rundir) for _, value, _, summary, rundir in done]
+        if study.key == "mill.rods":
+            return rods_figures(outdir, study.name, runs)
+        return speed_figures(outdir, study.name, runs)
     if study.stage == "discharge":
         return [_markers_figure(study, outdir, done), _stagnant_figure(study, outdir, done),
                 _flow_rate_figure(study, outdir, done)]

@@ -102,6 +102,9 @@ def test_step_towards_never_leaves_a_sliver():
 @pytest.mark.serial
 @pytest.mark.parametrize("override, words", [
     (["case.model=axisymmetric"], ["[case] model", "plane strain"]),
+    (["solver.scheme=implicit", "mill.rods=[{diameter = 0.015, count = 2, density = 7850.0}]"],
+     ["[solver] scheme", "Impl-Ex"]),
+    (["mill.rods=[{diameter = 0.1, count = 9, density = 7850.0}]"], ["[mill] rods", "do not fit"]),
 ])
 def test_mill_refuses_what_it_cannot_model(override, words):
     case = load_case("mill", override)
@@ -130,10 +133,38 @@ def test_tiny_mill_torques_agree(shared_tmp):
     # The drum lifts the charge on its rising (+x) side: a positive driving torque and power.
     assert summary["mean_torque_nm"] > 1.0 and summary["mean_power_w"] > 0.0
     assert summary["mean_power_w"] == pytest.approx(summary["mean_torque_nm"] * plan["omega_rad_s"], rel=1e-9)
-    # Measured serially: energy −1.0 %, lever arm +5.0 % (0.3 of a revolution after the ramp is not yet steady),
-    # volume +0.82 %, repose 41°, deepest penetration 1.5 mm (one remesh; µm otherwise).
+    # Measured serially: energy −1.0 %, lever arm +6.1 % (0.3 of a revolution after the ramp is not yet steady),
+    # the material's volume −1e-6 (+0.82 % before the continuity equation's volume correction), all of it +0.055 %
+    # (merging), repose 41°, deepest penetration 1.5 mm (one remesh; µm otherwise).
     assert abs(summary["energy_vs_tractions_rel"]) < 0.03
     assert abs(summary["lever_arm_vs_tractions_rel"]) < 0.1
-    assert abs(summary["volume_change_rel"]) < 0.015
+    assert abs(summary["volume_change_rel"]) < 1e-3
+    assert abs(summary["volume_drift_rel"]) < 0.01
     assert 20.0 < summary["repose_angle_deg"] < 60.0
     assert summary["max_penetration_m"] < 0.004
+
+
+ROD_FAMILIES = "[{diameter = 0.02, count = 2, density = 7850.0}, {diameter = 0.016, count = 1, density = 7850.0}]"
+
+
+@pytest.mark.mpi
+def test_tiny_mill_with_rods(shared_tmp):
+    """The tiny mill with three steel rods (20 and 16 mm: wide enough for its 8 mm cells), solved with the step at
+    Δt = 1 ms. The rods ride up with the charge (their centroid moves to x > 0) and stay in the drum (deepest
+    penetration < 10 % of a radius, no overlap); the three torques still agree (the lever arm includes the rods'
+    weight); the rods' table has a row per rod and output time."""
+    case = load_case("mill", [*TINY, f"mill.rods={ROD_FAMILIES}", "output.fields=false"])
+    summary = scenes.run(case, shared_tmp)
+    assert summary["rods"] == 3
+    assert summary["rods_mass_kg"] == pytest.approx(7850.0 * math.pi * (2 * 0.01**2 + 0.008**2) * 0.441, rel=1e-9)
+    assert summary["rods_wall_penetration_rel"] < 0.1 and summary["rods_overlap_m"] < 1e-6
+    assert abs(summary["energy_vs_tractions_rel"]) < 0.03
+    assert abs(summary["lever_arm_vs_tractions_rel"]) < 0.1
+    assert abs(summary["volume_change_rel"]) < 0.01
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.rank == 0:
+        table = np.genfromtxt(shared_tmp / "rods.csv", delimiter=",", names=True)
+        assert table.size == 3 * len(np.unique(table["time_s"]))
+        last = table[table["time_s"] == table["time_s"].max()]
+        assert last["x_m"].mean() > 0.0

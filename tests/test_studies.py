@@ -143,3 +143,53 @@ def test_mini_friction_study_with_a_discharge(shared_tmp):
         fractions = [float(row[f"stagnant_fraction_L{k}"]) for k in (1, 2, 3)]
         assert all(0.0 <= f <= 1.0 for f in fractions), fractions
         assert float(row["mean_stagnant_fraction"]) == pytest.approx(np.mean(fractions), abs=1e-5)
+
+
+def test_mill_speed_study_plan():
+    """mill-speed: 35/65/95 % of critical speed on the mill case, one labelled run each; a silo case is refused."""
+    study, runs = studies.plan("mill-speed")
+    assert [label for label, _, _ in runs] == ["speed-35pct", "speed-65pct", "speed-95pct"]
+    assert [case.mill.speed_fraction for _, _, case in runs] == [0.35, 0.65, 0.95]
+    assert study.stage == "mill"
+    with pytest.raises(ConfigError, match=r"\[mill\] does not belong to scene \"silo\""):
+        studies.plan("mill-speed", base="silo-quick")
+
+
+def test_mill_rods_study_plan():
+    """mill-rods: the mill without and with the paper's 15 rods (10 of 15 mm, 5 of 10 mm, steel); other values are
+    refused, so is a --set of [mill] rods."""
+    _, runs = studies.plan("mill-rods")
+    assert [label for label, _, _ in runs] == ["no-rods", "rods"]
+    assert runs[0][2].mill.rods == ()
+    families = runs[1][2].mill.rods
+    assert [(f.diameter, f.count, f.density) for f in families] == [(0.015, 10, 7850.0), (0.010, 5, 7850.0)]
+    with pytest.raises(ConfigError, match="mill-rods takes 0"):
+        studies.plan("mill-rods", values=[2.0])
+    with pytest.raises(ConfigError, match="mill.rods is the key this study varies"):
+        studies.plan("mill-rods", overrides=["mill.rods=[]"])
+
+
+# The tiny mill of test_mill_scene.py (8 mm cells, 0.2 s ramp, 0.3 of a revolution measured).
+TINY_MILL = ["mesh.size=0.008", "mesh.fine_size=0.008", "mill.ramp_time=0.2", "mill.revolutions=0.3",
+             "output.every=0.01", "time.max_dt=1e-3", "output.fields=false"]
+
+
+def test_mini_mill_speed_study(shared_tmp):
+    """Two speeds of the tiny mill: one row per run, the power figure; the power rises from 35 to 65 % of the
+    critical speed (Fig. 17: the torque stays of the same size while ω grows 1.86×)."""
+    out = shared_tmp / "mill-speed"
+    result = studies.run_study("mill-speed", None, out, values=[0.35, 0.65], echo=False, overrides=TINY_MILL)
+    assert result["figures"] == ["mill-speed_power.png", "mill-speed_torque_angle.png"]
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.rank != 0:
+        return
+    with open(out / "mill-speed.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [float(r["speed_fraction"]) for r in rows] == [0.35, 0.65]
+    assert all(r["status"] == "ok" for r in rows)
+    slow, fast = (float(r["mean_power_w"]) for r in rows)
+    assert 0.0 < slow < fast
+    for row in rows:
+        assert abs(float(row["energy_vs_tractions_rel"])) < 0.05
+        assert float(row["wall_time_per_simulated_s"]) > 0.0

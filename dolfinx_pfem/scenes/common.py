@@ -17,9 +17,9 @@ def material_model(case: Case) -> mat.DruckerPrager:
                              relaxation_time=m.relaxation_time)
 
 
-def step_builder(case: Case, supports: list[DirichletCondition], tools) -> Callable:
-    """`build(bundle) -> MixedStep` with the case's material, gravity, `[solver]` and `[contact]` settings: what a
-    `PfemDomain` calls after every remesh."""
+def step_builder(case: Case, supports: list[DirichletCondition], tools, rods=None) -> Callable:
+    """`build(bundle) -> MixedStep` with the case's material, gravity, `[solver]` and `[contact]` settings and the
+    free rods among the tools (`rods.RodSystem`, or None): what a `PfemDomain` calls after every remesh."""
     model = material_model(case)
     solver = case.solver
     integrator = Integrator(solver.integrator, solver.bossak_alpha)
@@ -29,6 +29,6 @@ def step_builder(case: Case, supports: list[DirichletCondition], tools) -> Calla
                          supports, petsc_options=solver.petsc_options, scheme=solver.scheme, integrator=integrator,
                          max_iterations=solver.max_iterations, tolerance=solver.tolerance, tools=tools,
                          contact_penalty=case.contact.penalty,
-                         contact_recovery_speed=case.contact.recovery_speed)
+                         contact_recovery_speed=case.contact.recovery_speed, rods=rods)
 
     return build

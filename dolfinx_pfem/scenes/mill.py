@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -41,12 +42,15 @@ from dolfinx_pfem.progress import Progress
 from dolfinx_pfem.scenes import mill_report
 from dolfinx_pfem.scenes.common import step_builder
 from dolfinx_pfem.solver import TimeControl, advance, step_towards
-from dolfinx_pfem.tools import critical_speed, mill_tools
+from dolfinx_pfem.rods import RodSystem
+from dolfinx_pfem.tools import Disk, ToolSet, critical_speed, mill_tools
 
 TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "drum_angle_rad", "drum_speed_rad_s", "torque_tractions_nm",
                       "torque_energy_nm", "torque_lever_arm_nm", "kinetic_energy_j", "internal_power_w",
                       "gravity_power_w", "slip_power_w", "drum_power_w", "centroid_x_m", "centroid_y_m",
-                      "repose_angle_deg", "max_velocity_m_s", "max_penetration_m", "volume_m3", "remeshes"]
+                      "repose_angle_deg", "max_velocity_m_s", "max_penetration_m", "volume_m3", "remeshes",
+                      "rods_kinetic_energy_j", "rods_wall_penetration_rel"]
+ROD_COLUMNS = ["time_s", "rod", "diameter_m", "x_m", "y_m", "angle_rad", "speed_m_s"]
 LIFTER_PHASE = math.pi / 8.0
 """Angle of the first lifter at rest, rad: lifters sit between the axes, none at the bottom or at the surface."""
 LIFTER_FILLET = 0.2
@@ -60,8 +64,28 @@ def validate(case: Case) -> None:
     if case.model != "plane_strain":
         raise ConfigError(f"[case] model = {case.model!r}: the mill is modelled in plane strain only")
     if case.mill.rods:
-        raise ConfigError(f"[mill] rods = {len(case.mill.rods)} rod families: free steel rods are not available "
-                          "yet (remove [[mill.rods]])")
+        if case.solver.scheme != "implex":
+            raise ConfigError(f"[solver] scheme = {case.solver.scheme!r}: the free rods are solved with the "
+                              "Impl-Ex step only (use \"implex\" or remove [[mill.rods]])")
+        radii, _ = rod_charge(case)
+        mill = case.mill
+        try:
+            outline, _, _ = initial.mill_charge_outline(
+                0.5 * mill.diameter, mill.filling, mill.lifters, mill.lifter_diameter, case.mesh.size,
+                phase=LIFTER_PHASE, extra_area=sum(initial.polygon_area(initial.rod_hole(r, case.mesh.size))
+                                                   for r in radii))
+            initial.place_rods(outline, radii, 2.0 * case.mesh.size)
+        except ValueError as exc:
+            raise ConfigError(f"[mill] rods = {len(radii)} rods in {len(mill.rods)} families: {exc}") from None
+
+
+def rod_charge(case: Case) -> tuple[list[float], list[float]]:
+    """Radius (m) and density (kg/m³) of every rod of `[[mill.rods]]`, family by family."""
+    radii, densities = [], []
+    for family in case.mill.rods:
+        radii += [0.5 * family.diameter] * family.count
+        densities += [family.density] * family.count
+    return radii, densities
 
 
 def schedule(case: Case) -> dict:
@@ -87,19 +111,28 @@ def run(case: Case, outdir: Path) -> dict:
     tools = mill_tools(mill.diameter, mill.lifters, mill.lifter_diameter, plan["omega_rad_s"], mill.ramp_time,
                        mill.wall_friction, phase=LIFTER_PHASE, fillet=LIFTER_FILLET * mill.lifter_diameter)
     drum = tools[0]
-    build = step_builder(case, [], tools)
-    particles, level = initial.mill_charge(radius, mill.filling, mill.lifters, mill.lifter_diameter,
-                                           case.mesh.size, phase=LIFTER_PHASE, surface=drum.evaluate,
-                                           comm=comm)
-    domain = PfemDomain(comm, particles, build, RemeshSettings.from_case(case.mesh, case.mesh.size))
+    rod_radii, rod_densities = rod_charge(case)
+    particles, level, centres = initial.mill_charge(radius, mill.filling, mill.lifters, mill.lifter_diameter,
+                                                    case.mesh.size, phase=LIFTER_PHASE, surface=drum.evaluate,
+                                                    rods=rod_radii, comm=comm)
+    rods = [Disk(centre, r, density=rho, name=f"rod{k + 1}", friction=mill.wall_friction)
+            for k, (centre, r, rho) in enumerate(zip(comm.bcast(centres, root=0), rod_radii, rod_densities))]
+    tools = ToolSet([drum, *rods])
+    system = RodSystem(rods, list(range(1, len(rods) + 1)), drum, case.gravity) if rods else None
+    build = step_builder(case, [], tools, rods=system)
+    domain = PfemDomain(comm, particles, build, RemeshSettings.from_case(
+        case.mesh, case.mesh.size, obstacles=[partial(inside_tools, tools)]))
     mass = case.material.density * domain.ledger.initial * depth
-    rest_centroid = charge_centroid(domain.step)
+    rods_mass = sum(rod.mass for rod in rods) * depth
+    rest_centroid = (mass * charge_centroid(domain.step)
+                     + depth * sum((rod.mass * rod.centre(0.0) for rod in rods), np.zeros(2))) / (mass + rods_mass)
 
     end = plan["end_s"]
     control = TimeControl(dt=case.time.dt, min_dt=case.time.min_dt, max_dt=case.time.max_dt,
                           adaptive=case.time.adaptive)
     fields = FieldWriter(comm, outdir) if case.output.fields else None
     series = TableWriter(comm, outdir / "timeseries.csv", TIMESERIES_COLUMNS)
+    rod_table = TableWriter(comm, outdir / "rods.csv", ROD_COLUMNS) if rods else None
     history, snapshots = [], []
     snapshot_times = [0.0, mill.ramp_time, end]
 
@@ -110,17 +143,24 @@ def run(case: Case, outdir: Path) -> dict:
                               "triangles": state.mesh.triangles,
                               "speed_m_s": np.linalg.norm(state.nodal["velocity"], axis=1),
                               "pressure_pa": -state.nodal["pressure"],
-                              "plastic_factor": state.cells["plastic_factor"]})
+                              "plastic_factor": state.cells["plastic_factor"],
+                              "rods": [(*rod.centre(t), rod.radius) for rod in rods]})
 
     def record(t, dt):
         step = domain.step
-        row = torque_estimates(step, drum, t, mass, depth, case.gravity)
+        row = torque_estimates(step, drum, t, mass, depth, case.gravity, system)
         row.update({"time_s": t, "dt_s": dt, "nodes": step.node_count(), "drum_angle_rad": drum.angle(t),
                     "drum_speed_rad_s": drum.angular_velocity(t),
-                    "repose_angle_deg": repose_angle(domain, drum, t, case.mesh.size),
+                    "repose_angle_deg": repose_angle(domain, tools, t, case.mesh.size),
                     "max_velocity_m_s": step.max_speed(), "max_penetration_m": penetration(step, tools, t),
-                    "volume_m3": step.volume() * depth, "remeshes": len(domain.reports)})
+                    "volume_m3": step.volume() * depth, "remeshes": len(domain.reports),
+                    "rods_kinetic_energy_j": system.kinetic_energy() * depth if system else 0.0,
+                    "rods_wall_penetration_rel": system.wall_penetration_rel if system else 0.0})
         series.write(row)
+        for k, rod in enumerate(rods):
+            rod_table.write({"time_s": t, "rod": k + 1, "diameter_m": 2.0 * rod.radius, "x_m": rod.centre(t)[0],
+                             "y_m": rod.centre(t)[1], "angle_rad": rod.angle(t),
+                             "speed_m_s": float(np.hypot(*rod.centre_velocity(t)))})
         history.append(row)
         if fields and len(history) % FIELDS_EVERY == 1:
             fields.write(step, t)
@@ -150,6 +190,8 @@ def run(case: Case, outdir: Path) -> dict:
     if fields:
         fields.close()
     series.close()
+    if rod_table:
+        rod_table.close()
 
     step = domain.step
     volume = step.volume()
@@ -157,11 +199,17 @@ def run(case: Case, outdir: Path) -> dict:
                "remeshes": len(domain.reports), **plan, "speed_fraction": mill.speed_fraction,
                "charge_mass_kg": mass, "rest_level_m": level, "rest_centroid_distance_m": float(np.hypot(*rest_centroid)),
                "volume_change_rel": domain.ledger.material_change(volume) / domain.ledger.initial,
+               "volume_drift_rel": volume / domain.ledger.initial - 1.0,
                "volume_ledger": domain.ledger.as_dict(volume)}
-    summary.update(mill_report.steady_revolution(history, plan, mill.lifters, mass, case.gravity,
+    summary["rods"] = len(rods)
+    summary["rods_mass_kg"] = rods_mass
+    summary["rods_wall_penetration_rel"] = system.wall_penetration_rel if system else 0.0
+    summary["rods_overlap_m"] = system.overlap if system else 0.0
+    summary.update(mill_report.steady_revolution(history, plan, mill.lifters, mass + rods_mass, case.gravity,
                                                  summary["rest_centroid_distance_m"]))
     summary["max_penetration_m"] = max(row["max_penetration_m"] for row in history)
     summary["wall_time_s"] = time.perf_counter() - wall_clock
+    summary["wall_time_per_simulated_s"] = summary["wall_time_s"] / t
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     figures = []
     if case.output.figures and comm.rank == 0:
@@ -170,6 +218,11 @@ def run(case: Case, outdir: Path) -> dict:
     write_summary(comm, outdir / "summary.json", summary)
     step.destroy()
     return summary
+
+
+def inside_tools(tools, points: np.ndarray, t: float) -> np.ndarray:
+    """True at the points inside the rigid tools at time t (the drum's shell and lifters): no merging there."""
+    return tools.evaluate(points, t)[0] < 0.0
 
 
 def charge_centroid(step) -> np.ndarray:
@@ -182,9 +235,12 @@ def charge_centroid(step) -> np.ndarray:
     return sums[1:] / sums[0]
 
 
-def torque_estimates(step, drum, t: float, mass: float, depth: float, gravity: float) -> dict:
+def torque_estimates(step, drum, t: float, mass: float, depth: float, gravity: float, rods=None) -> dict:
     """The driving torque of the drum by tractions, by energy balance and by the weight's lever arm (N·m, full
-    depth, counter-clockwise positive), and the energy budget's terms (W, J), after an output step (collective)."""
+    depth, counter-clockwise positive), and the energy budget's terms (W, J), after an output step (collective).
+
+    With free rods (`rods.RodSystem`), the lever arm adds their weight's moment; the energy balance needs no
+    change: the rods' share of the tools' power is the material's work on them, which is not the drum's."""
     owned = step.msh.geometry.index_map().size_local
     loads = step.contact.tool_loads(step.contact_forces, owned, t)
     powers = step.powers
@@ -196,7 +252,7 @@ def torque_estimates(step, drum, t: float, mass: float, depth: float, gravity: f
     centroid = charge_centroid(step)
     return {"torque_tractions_nm": -loads[0]["torque_nm"] * depth,
             "torque_energy_nm": drum_power / omega if omega > 0.0 else float("nan"),
-            "torque_lever_arm_nm": mass * gravity * centroid[0],
+            "torque_lever_arm_nm": mass * gravity * centroid[0] + (rods.moment_of_weight(t) * depth if rods else 0.0),
             "kinetic_energy_j": step.kinetic_energy() * depth, "internal_power_w": powers["internal"] * depth,
             "gravity_power_w": powers["gravity"] * depth, "slip_power_w": powers["slip_power"] * depth,
             "drum_power_w": powers[f"tool_power:{drum.name}"] * depth,
@@ -210,15 +266,16 @@ def penetration(step, tools, t: float) -> float:
     return step.comm.allreduce(float(max(0.0, -distance.min(initial=0.0))), op=MPI.MAX)
 
 
-def repose_angle(domain: PfemDomain, drum, t: float, size: float) -> float:
+def repose_angle(domain: PfemDomain, tools, t: float, size: float) -> float:
     """Dynamic angle of repose, degrees (counter-clockwise positive): slope of the total-least-squares line
-    through the free surface, the boundary nodes farther than one element `size` from the drum (collective)."""
+    through the free surface, the boundary nodes farther than one element `size` from every tool (the drum and
+    the rods; collective)."""
     positions = domain.particle_positions()
     angle = None
     if domain.comm.rank == 0:
         nodes = np.unique(domain.particles.boundary_edges)
         points = positions[nodes]
-        free = points[drum.distance(points, t) > size]
+        free = points[tools.distance(points, t) > size]
         if free.shape[0] >= 3:
             centred = free - free.mean(axis=0)
             direction = np.linalg.svd(centred, full_matrices=False)[2][0]

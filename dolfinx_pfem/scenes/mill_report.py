@@ -159,6 +159,8 @@ def _fields(path: Path, case, snapshots) -> str:
             else:
                 art = ax.tripcolor(tri, values, shading="gouraud", cmap=cmap)
             _drum_outline(ax, case, snap["lifter_centres"])
+            for x, y, rod_radius in snap.get("rods", ()):
+                ax.add_patch(plt.Circle((x, y), rod_radius, facecolor="0.75", edgecolor="k", lw=0.5))
             ax.set_aspect("equal")
             ax.set_xlim(-1.05 * radius, 1.05 * radius)
             ax.set_ylim(-1.05 * radius, 1.05 * radius)
@@ -171,3 +173,93 @@ def _fields(path: Path, case, snapshots) -> str:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path.name
+
+
+# --------------------------------------------------------------------------------------------------- studies
+#: The headline numbers of one mill run in a study's table (mill-speed), from its summary.
+STUDY_COLUMNS = ("mean_power_w", "mean_torque_nm", *TORQUES, "energy_vs_tractions_rel", "lever_arm_vs_tractions_rel",
+                 "repose_angle_deg", "power_repose_w", "torque_period_over_lifter_period", "volume_change_rel",
+                 "volume_drift_rel", "max_penetration_m", "rods", "rods_mass_kg", "rods_wall_penetration_rel",
+                 "time_s", "wall_time_per_simulated_s")
+
+
+def study_row(summary: dict) -> dict:
+    """A study table's row of a mill run (NaN where the run left no summary)."""
+    return {key: float(summary.get(key, float("nan"))) for key in STUDY_COLUMNS}
+
+
+def speed_figures(outdir: Path, name: str, runs: list[tuple]) -> list[str]:
+    """Fig. 17: mean power against the speed (three torque estimates times ω, and the angle-of-repose estimate),
+    and the steady revolution's traction torque against the drum angle at every speed. `runs` holds
+    (speed_fraction, summary, run directory); returns the file names written into `outdir`."""
+    runs = sorted((r for r in runs if r[1]), key=lambda r: r[0])
+    if not runs:
+        return []
+    percent = np.array([100.0 * value for value, _, _ in runs])
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for key, label in TORQUES.items():
+        power = [s.get(key, float("nan")) * s["omega_rad_s"] for _, s, _ in runs]
+        ax.plot(percent, power, "o-", label=f"{label} × ω")
+    ax.plot(percent, [s.get("power_repose_w", float("nan")) for _, s, _ in runs], "k^--",
+            label="M g d_c sin θ_r × ω (angle of repose)")
+    ax.set_xlabel("drum speed (% of critical)")
+    ax.set_ylabel("mean power over the measured revolution (W)")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{name}: mean power vs speed (Fig. 17)", fontsize=10)
+    fig.tight_layout()
+    power_name = f"{name}_power.png"
+    fig.savefig(outdir / power_name, dpi=130)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for value, summary, rundir in runs:
+        try:
+            rows = _read_series(Path(rundir) / "timeseries.csv")
+        except (OSError, KeyError, ValueError):
+            continue
+        steady = rows["time_s"] >= summary["measured_from_s"] - 1e-9
+        angle = np.degrees(rows["drum_angle_rad"][steady])
+        ax.plot(angle - angle[0], rows["torque_tractions_nm"][steady], lw=1.0, label=f"{100 * value:.0f} %")
+    ax.set_xlabel("drum angle in the measured revolution (°)")
+    ax.set_ylabel("driving torque, contact tractions (N·m)")
+    ax.legend(fontsize=8, title="speed")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    torque_name = f"{name}_torque_angle.png"
+    fig.savefig(outdir / torque_name, dpi=120)
+    plt.close(fig)
+    return [power_name, torque_name]
+
+
+def rods_figures(outdir: Path, name: str, runs: list[tuple]) -> list[str]:
+    """Fig. 20: the traction torque over time without and with rods (`runs`: (0 or 1, summary, run directory)),
+    the measured revolution's mean marked; returns the file name written into `outdir`."""
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for value, summary, rundir in sorted((r for r in runs if r[1]), key=lambda r: r[0]):
+        try:
+            rows = _read_series(Path(rundir) / "timeseries.csv")
+        except (OSError, KeyError, ValueError):
+            continue
+        label = f"{summary.get('rods', 0)} rods" if value else "no rods"
+        line, = ax.plot(rows["time_s"], rows["torque_tractions_nm"], lw=0.8,
+                        label=f"{label}: mean {summary['mean_torque_nm']:.3g} N·m, {summary['mean_power_w']:.3g} W")
+        ax.hlines(summary["mean_torque_nm"], summary["measured_from_s"], rows["time_s"][-1], color=line.get_color(),
+                  ls="--", lw=1.2)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("driving torque, contact tractions (N·m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{name}: torque with and without rods (Fig. 20)", fontsize=10)
+    fig.tight_layout()
+    file = f"{name}_torque.png"
+    fig.savefig(outdir / file, dpi=120)
+    plt.close(fig)
+    return [file]
+
+
+def _read_series(path: Path) -> dict:
+    """A run's timeseries.csv as columns of floats."""
+    table = np.genfromtxt(path, delimiter=",", names=True)
+    return {name: np.atleast_1d(table[name]).astype(float) for name in table.dtype.names}
