@@ -104,7 +104,7 @@ def test_step_towards_never_leaves_a_sliver():
     (["case.model=axisymmetric"], ["[case] model", "plane strain"]),
     (["solver.scheme=implicit", "mill.rods=[{diameter = 0.015, count = 2, density = 7850.0}]"],
      ["[solver] scheme", "Impl-Ex"]),
-    (["mill.rods=[{diameter = 0.1, count = 9, density = 7850.0}]"], ["[mill] rods", "do not fit"]),
+    (["mill.rods=[{diameter = 0.04, count = 12, density = 7850.0}]"], ["[mill] rods", "do not fit"]),
 ])
 def test_mill_refuses_what_it_cannot_model(override, words):
     case = load_case("mill", override)
