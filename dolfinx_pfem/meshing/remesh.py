@@ -70,7 +70,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, identity
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay, cKDTree
 
@@ -753,36 +753,16 @@ def _classify(S, NB, edges, Bx, good):
 MERGE_CHAIN_GAP = 4
 
 
-def _loop_positions(Bx, n):
-    """Loop label and position along its loop of every node of the oriented boundary ``Bx`` (rows of ``n``
-    nodes); ``(-1, 0)`` off the boundary.  Returns ``(loop (n,), position (n,), loop_length (loops,))``.
-    Positions are list-ranked by pointer doubling (no loop over nodes); at a node where two loops touch
-    (non-manifold) the walk follows one of its outgoing edges."""
-    loop = np.full(n, -1, dtype=np.int64)
-    pos = np.zeros(n, dtype=np.int64)
-    if Bx.shape[0] == 0:
-        return loop, pos, np.zeros(0, np.int64)
-    g = coo_matrix((np.ones(Bx.shape[0]), (Bx[:, 0], Bx[:, 1])), shape=(n, n))
-    _, lab = connected_components(g, directed=False)
-    on = np.zeros(n, dtype=bool)
-    on[Bx.reshape(-1)] = True
-    nxt = np.full(n, -1, dtype=np.int64)
-    nxt[Bx[:, 0]] = Bx[:, 1]
-    nodes = np.nonzero(on)[0]
-    labels, loop_of = np.unique(lab[nodes], return_inverse=True)
-    loop[nodes] = loop_of
-    start = np.full(labels.size, n, dtype=np.int64)
-    np.minimum.at(start, loop_of, nodes)
-    succ = nxt.copy()
-    succ[np.isin(succ, start)] = -1                 # cut every loop just before its start node
-    dist = np.where(on & (succ >= 0), 1, 0).astype(np.int64)
-    for _ in range(int(np.ceil(np.log2(max(nodes.size, 2)))) + 1):
-        go = succ >= 0
-        dist[go] += dist[succ[go]]
-        succ[go] = succ[succ[go]]
-    length = np.bincount(loop_of, minlength=labels.size).astype(np.int64)
-    pos[nodes] = length[loop_of] - 1 - dist[nodes]
-    return loop, pos, length
+def _boundary_neighbourhood(Bx, n):
+    """Sparse ``(n, n)`` matrix, nonzero where two nodes are fewer than :data:`MERGE_CHAIN_GAP` edges of the
+    oriented boundary ``Bx`` apart (itself included); a node where two loops touch reaches along both."""
+    adjacency = coo_matrix((np.ones(Bx.shape[0]), (Bx[:, 0], Bx[:, 1])), shape=(n, n))
+    adjacency = (adjacency + adjacency.T + identity(n, format="coo")).tocsr()
+    adjacency.data[:] = 1.0
+    reach = adjacency
+    for _ in range(MERGE_CHAIN_GAP - 2):
+        reach = reach @ adjacency
+    return reach
 
 
 def _merge_triangles(Y, S, NB, area, kept, good, real, Bx, h_of, merge_factor, insert_factor, obstacles):
@@ -800,18 +780,14 @@ def _merge_triangles(Y, S, NB, area, kept, good, real, Bx, h_of, merge_factor, i
     merged = np.zeros(m, dtype=bool)
     if not void.any():
         return merged
-    loop, pos, length = _loop_positions(Bx, Y.shape[0])
+    reach = _boundary_neighbourhood(Bx, Y.shape[0])
     V = S[void]
     cen = Y[V].mean(axis=1)
     h = h_of(cen)
     longest = np.sqrt(((Y[V[:, [1, 2, 0]]] - Y[V]) ** 2).sum(axis=2)).max(axis=1)
     far = np.zeros(V.shape[0], dtype=bool)
     for i, j in ((0, 1), (1, 2), (2, 0)):
-        u, v = V[:, i], V[:, j]
-        same = (loop[u] == loop[v]) & (loop[u] >= 0)
-        d = np.abs(pos[u] - pos[v])
-        d = np.minimum(d, np.where(same, length[np.maximum(loop[u], 0)] - d, 0))
-        far |= ~same | (d >= MERGE_CHAIN_GAP)
+        far |= np.asarray(reach[V[:, i], V[:, j]]).ravel() == 0
     width = 2.0 * area[void] / longest
     bridge = far & (width < merge_factor * h) & (longest < insert_factor * h)
     merged[np.nonzero(void)[0][bridge]] = True
