@@ -59,9 +59,10 @@ def build_parser() -> argparse.ArgumentParser:
     from dolfinx_pfem.studies import STUDIES  # standard library only: no MPI or DOLFINx
 
     listing = "\n".join(f"  {s.name:<19} {s.description} (base case: {s.base})" for s in STUDIES.values())
-    p = sub.add_parser("study", help="run a parameter study of the silo (a list of runs, one table, figures)",
+    p = sub.add_parser("study", help="run a parameter study of the silo or the mill (a list of runs, one table, "
+                                     "figures)",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
-                       description="Run one of the silo parameter studies: one run per value of the varied key, each "
+                       description="Run one of the parameter studies: one run per value of the varied key, each "
                                    "in DIR/<run>/, then DIR/<NAME>.csv (headline numbers) and DIR/<NAME>_*.png.",
                        epilog=f"studies:\n{listing}")
     p.add_argument("name", metavar="NAME", help=f"the study: {', '.join(STUDIES)}")
@@ -71,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output directory (default: results/study-<NAME>)")
     p.add_argument("--values", metavar="V1,V2,...", default=None,
                    help="values of the varied key instead of the study's (in the key's own unit)")
+    p.add_argument("--reuse", action="store_true",
+                   help="keep a run whose directory already holds its summary.json for the same case.toml "
+                        "(resume an interrupted study, add values to a finished one)")
     _add_set(p)
 
     p = sub.add_parser("report", help="recompute a finished silo run's discharge results and figures from its files",
@@ -180,7 +184,8 @@ def cmd_study(args: argparse.Namespace) -> int:
 
     values = parse_values(args.values)
     plan(args.name, args.case, args.overrides, values)  # all validation before MPI, DOLFINx or any output
-    result = run_study(args.name, args.case, args.out, args.overrides, values, echo=_env_rank() == 0)
+    result = run_study(args.name, args.case, args.out, args.overrides, values, echo=_env_rank() == 0,
+                       reuse=args.reuse)
     if _env_rank() == 0:
         print(f"results: {result['outdir']}/")
         print(f"table: {result['table']}")

@@ -321,8 +321,11 @@ def write_table(path: Path, rows: list[dict]) -> None:
 # Running
 # --------------------------------------------------------------------------------------
 def run_study(name: str, base: str | None = None, outdir: Path | None = None, overrides: Sequence[str] = (),
-              values: Sequence[float] | None = None, echo: bool = True) -> dict:
+              values: Sequence[float] | None = None, echo: bool = True, reuse: bool = False) -> dict:
     """Run a study (collective); returns {"table", "figures", "rows", "failed", "outdir"} (rows on rank 0).
+
+    `reuse`: a run whose directory already holds a summary.json written for the same resolved case.toml is read,
+    not run again (an interrupted or extended study).
 
     Raises ConfigError before anything is written for bad input, SimulationError at the end when a run failed
     numerically (after the table and the figures of the others are written).
@@ -340,18 +343,24 @@ def run_study(name: str, base: str | None = None, outdir: Path | None = None, ov
     for _, _, case in runs:
         scenes.validate(case)
 
-    created, error = False, None
+    created, error, done = False, None, {}
     if comm.rank == 0:
         created = not outdir.exists()
         try:
             for label, _, case in runs:
-                (outdir / label).mkdir(parents=True, exist_ok=True)
-                (outdir / label / "case.toml").write_text(case_to_toml(case), encoding="utf-8")
+                rundir = outdir / label
+                text = case_to_toml(case)
+                if reuse and (rundir / "summary.json").is_file() and (rundir / "case.toml").is_file() \
+                        and (rundir / "case.toml").read_text(encoding="utf-8") == text:
+                    done[label] = json.loads((rundir / "summary.json").read_text(encoding="utf-8"))
+                    continue
+                rundir.mkdir(parents=True, exist_ok=True)
+                (rundir / "case.toml").write_text(text, encoding="utf-8")
         except OSError as exc:
             if created:
                 shutil.rmtree(outdir, ignore_errors=True)
             error = f"--out {str(outdir)!r}: cannot write ({exc.strerror or exc})"
-    error = comm.bcast(error, root=0)
+    error, done = comm.bcast((error, done), root=0)
     if error is not None:
         raise ConfigError(error)
     comm.Barrier()
@@ -361,9 +370,12 @@ def run_study(name: str, base: str | None = None, outdir: Path | None = None, ov
         rundir = outdir / label
         if comm.rank == 0 and echo:
             print(f"study {study.name} [{number}/{len(runs)}]: {study.key} = {value:g} -> {rundir}/", flush=True)
-        summary, status = None, "ok"
+        summary, status = done.get(label), "ok"
         try:
-            summary = scenes.run(case, rundir)
+            if summary is None:
+                summary = scenes.run(case, rundir)
+            elif comm.rank == 0 and echo:
+                print(f"  {label}: reused {rundir}/summary.json", flush=True)
         except SimulationError as exc:
             status = f"failed: {exc}"
             failed.append(f"{label}: {exc}")

@@ -180,6 +180,9 @@ def test_mini_mill_speed_study(shared_tmp):
     out = shared_tmp / "mill-speed"
     result = studies.run_study("mill-speed", None, out, values=[0.35, 0.65], echo=False, overrides=TINY_MILL)
     assert result["figures"] == ["mill-speed_power.png", "mill-speed_torque_angle.png"]
+    # --reuse reads both runs back (same case.toml) instead of running them again: the same rows.
+    again = studies.run_study("mill-speed", None, out, values=[0.35, 0.65], echo=False, overrides=TINY_MILL,
+                              reuse=True)
     from mpi4py import MPI
 
     if MPI.COMM_WORLD.rank != 0:
@@ -193,3 +196,4 @@ def test_mini_mill_speed_study(shared_tmp):
     for row in rows:
         assert abs(float(row["energy_vs_tractions_rel"])) < 0.05
         assert float(row["wall_time_per_simulated_s"]) > 0.0
+    assert [row["wall_time_s"] for row in again["rows"]] == [row["wall_time_s"] for row in result["rows"]]

@@ -185,7 +185,8 @@ STUDY_COLUMNS = ("mean_power_w", "mean_torque_nm", *TORQUES, "energy_vs_traction
 
 def study_row(summary: dict) -> dict:
     """A study table's row of a mill run (NaN where the run left no summary)."""
-    return {key: float(summary.get(key, float("nan"))) for key in STUDY_COLUMNS}
+    values = {key: summary.get(key) for key in STUDY_COLUMNS}
+    return {key: float("nan") if value is None else float(value) for key, value in values.items()}
 
 
 def speed_figures(outdir: Path, name: str, runs: list[tuple]) -> list[str]:
