@@ -141,6 +141,10 @@ class TimeConfig:
     adaptive: bool = param(True, doc="adapt the time step to the flow")
     max_dt: float = param(5e-3, unit="s", gt=0, doc="largest adaptive time step")
     min_dt: float = param(1e-6, unit="s", gt=0, doc="smallest adaptive time step", rule="≤ max_dt")
+    travel_limit: str = param("speed", choices=("speed", "deformation"),
+                              doc="adaptive Δt: no node travels more than 0.2 of its element's size per step "
+                                  "(speed), or no element deforms by more (deformation: node velocities relative "
+                                  "to the element's mean; a body turning rigidly is not limited)")
 
 
 @dataclass(frozen=True)

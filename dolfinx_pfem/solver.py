@@ -696,6 +696,9 @@ class TimeControl:
         adaptive: adapt Δt to the node travel.
         travel_fraction: largest node travel per step as a fraction of the local element size.
         growth: largest factor by which Δt may grow from one step to the next.
+        travel_limit: ``"speed"`` (the travel of the nodes) or ``"deformation"`` (their travel relative to the
+            element's mean motion: what distorts or inverts it; a rigidly turning mill charge is then limited
+            by its shear, not by the drum's rim speed over its smallest element).
     """
 
     dt: float
@@ -704,12 +707,16 @@ class TimeControl:
     adaptive: bool = True
     travel_fraction: float = 0.2
     growth: float = 1.25
+    travel_limit: str = "speed"
 
     def next_dt(self, step: MixedStep, dt_accepted: float) -> float:
         """Time step for the next step after `dt_accepted` was taken."""
         if not self.adaptive:
             return self.dt
-        speed = np.linalg.norm(step.nodal_velocity(), axis=1)[step.cell_nodes].max(axis=1)
+        velocity = step.nodal_velocity()[step.cell_nodes]                  # (cells, 3, 2)
+        if self.travel_limit == "deformation":
+            velocity = velocity - velocity.mean(axis=1, keepdims=True)
+        speed = np.linalg.norm(velocity, axis=2).max(axis=1)
         local = np.min(step.cell_size() / np.maximum(speed, 1e-30), initial=np.inf)
         travel_limited = self.travel_fraction * step.comm.allreduce(local, op=MPI.MIN)
         return float(np.clip(min(travel_limited, self.growth * dt_accepted), self.min_dt, self.max_dt))

@@ -149,7 +149,7 @@ def run(case: Case, outdir: Path) -> dict:
     initial_nodes = domain.step.node_count()
 
     control = TimeControl(dt=case.time.dt, min_dt=case.time.min_dt, max_dt=case.time.max_dt,
-                          adaptive=case.time.adaptive)
+                          adaptive=case.time.adaptive, travel_limit=case.time.travel_limit)
     end, every = case.time.end, case.output.every
     window = rest_window(case)
     fields = FieldWriter(comm, outdir) if case.output.fields else None

@@ -129,7 +129,7 @@ def run(case: Case, outdir: Path) -> dict:
 
     end = plan["end_s"]
     control = TimeControl(dt=case.time.dt, min_dt=case.time.min_dt, max_dt=case.time.max_dt,
-                          adaptive=case.time.adaptive)
+                          adaptive=case.time.adaptive, travel_limit=case.time.travel_limit)
     fields = FieldWriter(comm, outdir) if case.output.fields else None
     series = TableWriter(comm, outdir / "timeseries.csv", TIMESERIES_COLUMNS)
     rod_table = TableWriter(comm, outdir / "rods.csv", ROD_COLUMNS) if rods else None
