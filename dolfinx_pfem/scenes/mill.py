@@ -20,6 +20,12 @@ Three estimates of the torque the motor must apply (positive when it drives the 
 The dynamic angle of repose θ_r is the slope of a straight line fitted to the free surface (boundary nodes
 farther than one element from the drum); the classical torque-arm estimate of the power is
 P = M g d_c sin θ_r ω with d_c the distance from the axis to the centroid of the charge at rest.
+
+Steel rods (`[[mill.rods]]`: diameter, count, density per family) are free rigid disks in holes of the charge
+(placed clear of its surface and of each other; the sand still fills `filling`), in frictional Nitsche contact
+with the sand (μ = `wall_friction`), solved with each Impl-Ex step and colliding with the drum and each other
+(`dolfinx_pfem.rods`). The lever arm then adds the rods' weight; M and d_c of the torque-arm estimate are the
+whole charge's. `rods.csv` holds every rod's position, angle and speed at the output times.
 """
 
 from __future__ import annotations
