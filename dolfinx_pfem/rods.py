@@ -91,10 +91,6 @@ class RodSystem:
         """Σ (m|v|² + I ω²)/2 of the rods, J per metre."""
         return float(sum(rod.kinetic_energy() for rod in self.rods))
 
-    def potential_energy(self, t: float) -> float:
-        """Σ m g y of the rods, J per metre."""
-        return float(sum(rod.mass * self.gravity * rod.centre(t)[1] for rod in self.rods))
-
     def moment_of_weight(self, t: float) -> float:
         """Σ m g x_c: the moment of the rods' weight about the origin, N·m per metre (counter-clockwise positive
         is −Σ m g x; this is the drum's driving share, positive when the rods sit at x > 0)."""
