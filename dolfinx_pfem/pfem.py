@@ -62,6 +62,10 @@ def _split(stacked: np.ndarray, like: dict, names) -> dict:
     return out
 
 
+QUALITY_DEGRADATION = 0.8
+"""The quality trigger fires below this share of the worst shape the last remesh left (see `PfemDomain.due`)."""
+
+
 @dataclass
 class RemeshSettings:
     """How and when to remesh.
@@ -149,6 +153,7 @@ class PfemDomain:
         self.step = self.build_step(self.bundle)
         self.ledger = VolumeLedger(initial=self.step.volume())
         self.steps_since_remesh = 0
+        self.quality_after_remesh = 1.0          # worst shape the last remesh left (it cannot always do better)
         self.retired_step_timings: dict = {}     # the time steps' phase totals on the meshes remeshed away
         self.next_id = None
         self.tracer_cells = np.empty(0, dtype=np.int64)     # rank 0: triangle row per tracer (−1: left)
@@ -196,11 +201,15 @@ class PfemDomain:
         return self.comm.allreduce(float(metric.min(initial=1.0)), op=MPI.MIN)
 
     def due(self) -> bool:
-        """Remesh now? Every `settings.every` steps or when the quality trigger fires (collective)."""
+        """Remesh now? Every `settings.every` steps, or when the worst shape falls below `min_quality` and below
+        QUALITY_DEGRADATION of what the last remesh left (collective). A remesh cannot always lift a boundary
+        sliver (its nodes are material-surface nodes, never smoothed): re-triggering on it remeshed the mill at
+        62 % of its steps, half of the run's wall time."""
         every = self.settings.every
         if every and self.steps_since_remesh >= every:
             return True
-        return self.worst_quality() < self.settings.min_quality
+        threshold = min(self.settings.min_quality, QUALITY_DEGRADATION * self.quality_after_remesh)
+        return self.worst_quality() < threshold
 
     def step_timings(self) -> dict:
         """The time steps' wall-clock seconds per phase and counts, summed over every mesh of the run."""
@@ -273,6 +282,7 @@ class PfemDomain:
         self.ledger.sinks += report.volume_sink
         self.ledger.remeshing += report.volume_change
         self.steps_since_remesh = 0
+        self.quality_after_remesh = float(report.quality.get("min_shape", 1.0))
         self.reports.append(report)
         return report
 

@@ -16,8 +16,9 @@ increment q = (ΔX, ΔY, Δθ) over the step is an unknown of the step:
   contact forces) is affine in x and q: L(q) = L₀ + K (q − q̂), K by one boundary assembly per column.
 - Each rod obeys backward Euler, the continuum's own integrator: m (q_t/Δt − v_n)/Δt = L_t + m g and
   I (q_θ/Δt − ω_n)/Δt = L_θ, i.e. (M/Δt² − K) q = L₀ − K q̂ + M v_n/Δt + M g.
-- Collisions: no rod enters the wall tool nor another rod at the end of the step, linearised about the
-  prediction: d_w(ĉ) + n_w·(q_t − q̂_t) ≥ r and |ĉ_i − ĉ_j| + e_ij·(Δq_i − Δq_j) ≥ r_i + r_j. An active-set solve of
+- Collisions: no rod comes closer than `clearance` to the wall tool or another rod at the end of the step,
+  linearised about the prediction: d_w(ĉ) + n_w·(q_t − q̂_t) ≥ r + c and |ĉ_i − ĉ_j| + e_ij·(Δq_i − Δq_j) ≥
+  r_i + r_j + c. An active-set solve of
   the small dense system with these as equalities (multipliers ≥ 0: pushes, never pulls) makes the impacts
   perfectly inelastic in the normal direction and frictionless; the rods' friction comes from the material.
 
@@ -52,6 +53,10 @@ class RodSystem:
         tool_index: each rod's index in the `ToolSet` (to find the nodes whose closest tool it is).
         wall: the tool the rods collide with (the drum; signed distance positive in the free region).
         gravity: g, m/s², along −y.
+        clearance: the gap, m, the collisions keep between two rods and between a rod and the wall. The material
+            in a gap is squeezed out by remeshing only down to about an element: between two rods (whose surfaces
+            never merge) a thinner layer is all boundary nodes, which no remesh removes, and inverts (measured: the
+            paper's rod charge failed at 2.9 s with two rods 1.1 mm apart at 3.6 mm cells). Half an element.
         wall_penetration: deepest penetration of a rod into the wall seen at the end of a step, m.
         wall_penetration_rel: the same in rod radii (the deepest relative one).
         overlap: deepest overlap of two rods seen at the end of a step, m.
@@ -61,6 +66,7 @@ class RodSystem:
     tool_index: list[int]
     wall: object
     gravity: float
+    clearance: float = 0.0
     wall_penetration: float = 0.0
     wall_penetration_rel: float = 0.0
     overlap: float = 0.0
@@ -259,22 +265,23 @@ class RodCoupling:
         travel = np.hypot(predicted[0::3], predicted[1::3])
         rows, bounds = [], []
         distance, wall_normal, _ = system.wall.evaluate(centres, t_end)
+        clearance = system.clearance
         for r in range(n_rods):
-            if distance[r] - radii[r] < COLLISION_MARGIN * radii[r] + 4.0 * travel[r]:
+            if distance[r] - radii[r] - clearance < COLLISION_MARGIN * radii[r] + 4.0 * travel[r]:
                 g = np.zeros(COMPONENTS * n_rods)
                 g[3 * r: 3 * r + 2] = wall_normal[r]
                 rows.append(g)
-                bounds.append(radii[r] - distance[r] + wall_normal[r] @ predicted[3 * r: 3 * r + 2])
+                bounds.append(radii[r] + clearance - distance[r] + wall_normal[r] @ predicted[3 * r: 3 * r + 2])
         pairs = _pair_distances(centres)
         for i in range(n_rods):
             for j in range(i + 1, n_rods):
-                clearance = pairs[i, j] - radii[i] - radii[j]
-                if clearance < COLLISION_MARGIN * min(radii[i], radii[j]) + 4.0 * (travel[i] + travel[j]):
+                gap = pairs[i, j] - radii[i] - radii[j] - clearance
+                if gap < COLLISION_MARGIN * min(radii[i], radii[j]) + 4.0 * (travel[i] + travel[j]):
                     e = (centres[i] - centres[j]) / max(pairs[i, j], 1e-300)
                     g = np.zeros(COMPONENTS * n_rods)
                     g[3 * i: 3 * i + 2], g[3 * j: 3 * j + 2] = e, -e
                     rows.append(g)
-                    bounds.append(radii[i] + radii[j] - pairs[i, j] + g @ predicted)
+                    bounds.append(radii[i] + radii[j] + clearance - pairs[i, j] + g @ predicted)
         if not rows:
             return np.linalg.solve(lhs, rhs), ""
         G, h = np.array(rows), np.array(bounds)

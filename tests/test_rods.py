@@ -29,7 +29,7 @@ def elastic():
                              cohesion=1e6, relaxation_time=2e-7)
 
 
-def block_with_rods(rods_at, radius, hole_at=None):
+def block_with_rods(rods_at, radius, hole_at=None, clearance=0.0):
     """A 0.2 × 0.1 m block on a floor at y = 0 (a tool), optionally with a hole for a rod; rods as free disks."""
     holes = [] if hole_at is None else [np.asarray(hole_at) + initial.rod_hole(radius, SIZE)]
     particles = initial.polygon([(0.0, 0.0), (0.2, 0.0), (0.2, 0.1), (0.0, 0.1)],
@@ -38,7 +38,7 @@ def block_with_rods(rods_at, radius, hole_at=None):
     floor = Plane((0.0, 0.0), (0.0, 1.0), name="floor", friction=0.3)
     rods = [Disk(centre, radius, density=STEEL, name=f"rod{k}", friction=0.3) for k, centre in enumerate(rods_at)]
     tools = ToolSet([floor, *rods])
-    system = RodSystem(rods, list(range(1, len(rods) + 1)), floor, GRAVITY)
+    system = RodSystem(rods, list(range(1, len(rods) + 1)), floor, GRAVITY, clearance=clearance)
     step = MixedStep(bundle.mesh, bundle.facet_tags, "plane_strain", elastic(), DENSITY, GRAVITY, [], tools=tools,
                      rods=system)
     return step, system
@@ -51,12 +51,14 @@ def run(step, steps):
         step.commit()
 
 
-def test_free_fall_then_landing_on_the_floor_and_on_each_other():
+@pytest.mark.parametrize("clearance", [0.0, 0.002])
+def test_free_fall_then_landing_on_the_floor_and_on_each_other(clearance):
     """Two rods (r 10 mm) far from the block fall from rest, 30 mm apart: until the first contact their heights
     are backward Euler's y0 − g Δt² n(n+1)/2 (to 1e-12 m); after 0.25 s the lower one rests on the floor (centre
-    at r), the upper on it (at 3r), both still (speed < 1e-9 m/s: inelastic), no overlap above 1e-9 m."""
+    at r + c, c the collision clearance), the upper on it (at 3r + 2c), both still (speed < 1e-9 m/s:
+    inelastic), no overlap above 1e-9 m."""
     radius = 0.01
-    step, system = block_with_rods([(1.0, 0.05), (1.0, 0.08)], radius)
+    step, system = block_with_rods([(1.0, 0.05), (1.0, 0.08)], radius, clearance=clearance)
     heights = []
     for n in range(1, 251):
         run(step, 1)
@@ -64,12 +66,12 @@ def test_free_fall_then_landing_on_the_floor_and_on_each_other():
     heights = np.array(heights)
     n = np.arange(1, 251)
     euler = 0.5 * GRAVITY * DT**2 * n * (n + 1)
-    before = (0.05 - euler) > radius + 1e-3
+    before = (0.05 - euler) > radius + clearance + 1e-3
     assert before.sum() > 50
     assert np.abs(heights[before, 0] - (0.05 - euler[before])).max() < 1e-12
     assert np.abs(heights[before, 1] - (0.08 - euler[before])).max() < 1e-12
-    assert heights[-1, 0] == pytest.approx(radius, abs=1e-9)
-    assert heights[-1, 1] == pytest.approx(3 * radius, abs=1e-9)
+    assert heights[-1, 0] == pytest.approx(radius + clearance, abs=1e-9)
+    assert heights[-1, 1] == pytest.approx(3 * radius + 2 * clearance, abs=1e-9)
     assert max(np.hypot(*rod.state.velocity) for rod in system.rods) < 1e-9
     assert system.wall_penetration < 1e-9 and system.overlap < 1e-9
 

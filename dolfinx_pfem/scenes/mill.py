@@ -62,6 +62,8 @@ LIFTER_PHASE = math.pi / 8.0
 LIFTER_FILLET = 0.2
 """Radius of the fillets between the lifters and the shell, in lifter diameters (a weld's rounding): contact
 takes one surface per node, and in a sharp corner the material pressed by a lifter squeezed into the shell."""
+ROD_CLEARANCE = 0.5
+"""Gap the rods' collisions keep between rods and from the drum, in element sizes (`rods.RodSystem.clearance`)."""
 FIELDS_EVERY = 10
 """VTK fields are written at every this many output times."""
 
@@ -124,7 +126,8 @@ def run(case: Case, outdir: Path) -> dict:
     rods = [Disk(centre, r, density=rho, name=f"rod{k + 1}", friction=mill.wall_friction)
             for k, (centre, r, rho) in enumerate(zip(comm.bcast(centres, root=0), rod_radii, rod_densities))]
     tools = ToolSet([drum, *rods])
-    system = RodSystem(rods, list(range(1, len(rods) + 1)), drum, case.gravity) if rods else None
+    system = RodSystem(rods, list(range(1, len(rods) + 1)), drum, case.gravity,
+                       clearance=ROD_CLEARANCE * case.mesh.size) if rods else None
     build = step_builder(case, [], tools, rods=system)
     domain = PfemDomain(comm, particles, build, RemeshSettings.from_case(
         case.mesh, case.mesh.size, obstacles=[partial(inside_tools, tools)]))
