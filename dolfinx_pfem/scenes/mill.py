@@ -209,6 +209,7 @@ def run(case: Case, outdir: Path) -> dict:
                "charge_mass_kg": mass, "rest_level_m": level, "rest_centroid_distance_m": float(np.hypot(*rest_centroid)),
                "volume_change_rel": domain.ledger.material_change(volume) / domain.ledger.initial,
                "volume_drift_rel": volume / domain.ledger.initial - 1.0,
+               "volume_merged_rel": sum(report.volume_merged for report in domain.reports) / domain.ledger.initial,
                "volume_ledger": domain.ledger.as_dict(volume)}
     summary["rods"] = len(rods)
     summary["rods_mass_kg"] = rods_mass
