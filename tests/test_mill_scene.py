@@ -68,6 +68,9 @@ def test_dominant_period_of_a_sampled_oscillation():
     t = np.arange(0.0, 1.0 + 1e-12, 0.005)
     signal = 3.0 + 0.5 * t + 0.8 * np.sin(2 * np.pi * t / 0.125 + 0.3) + 0.2 * np.sin(2 * np.pi * t / 0.05)
     assert mill_report.dominant_period(t, signal) == pytest.approx(0.125, rel=0.01)
+    # The weaker 0.05 s oscillation is found in its band (±25 %), at 0.2/0.8 of the dominant's amplitude.
+    period, share = mill_report.band_period(t, signal, 0.055)
+    assert period == pytest.approx(0.05, rel=0.01) and share == pytest.approx(0.25, rel=0.15)
 
 
 @pytest.mark.serial

@@ -45,6 +45,24 @@ def dominant_period(t: np.ndarray, values: np.ndarray, shortest_cycles: float = 
     return float(1.0 / frequency[band][np.argmax(spectrum[band])])
 
 
+def band_period(t: np.ndarray, values: np.ndarray, period: float, width: float = 0.25) -> tuple[float, float]:
+    """The strongest oscillation of `values` with a period within ±`width` of `period` (s), as (its period,
+    its amplitude over the dominant one's), from the same periodogram as `dominant_period`."""
+    if t.size < 8 or not np.isfinite(period):
+        return float("nan"), float("nan")
+    duration = t[-1] - t[0]
+    detrended = values - np.polyval(np.polyfit(t, values, 1), t)
+    padded = 64 * t.size
+    spectrum = np.abs(np.fft.rfft(detrended * np.hanning(t.size), n=padded))
+    frequency = np.fft.rfftfreq(padded, d=duration / (t.size - 1))
+    band = (frequency > 1.0 / ((1.0 + width) * period)) & (frequency < 1.0 / ((1.0 - width) * period))
+    usable = frequency > 1.5 / duration
+    if not band.any() or not usable.any():
+        return float("nan"), float("nan")
+    k = np.argmax(np.where(band, spectrum, -np.inf))
+    return float(1.0 / frequency[k]), float(spectrum[k] / spectrum[usable].max())
+
+
 def steady_revolution(history: list[dict], plan: dict, lifters: int, mass: float, gravity: float,
                       rest_centroid_distance: float) -> dict:
     """Means over the measured revolution (rows from `plan["measured_from_s"]` on) and the checks on them."""
@@ -59,6 +77,7 @@ def steady_revolution(history: list[dict], plan: dict, lifters: int, mass: float
     repose_torque = mass * gravity * rest_centroid_distance * math.sin(math.radians(repose))
     period = dominant_period(t, column["torque_tractions_nm"])
     lifter_period = plan["period_s"] / lifters if lifters else float("nan")
+    band, band_share = band_period(t, column["torque_tractions_nm"], lifter_period)
     duration = float(t[-1] - t[0]) if t.size else 0.0
     return {
         "measured_from_s": plan["measured_from_s"],
@@ -77,6 +96,9 @@ def steady_revolution(history: list[dict], plan: dict, lifters: int, mass: float
         "torque_period_s": period,
         "lifter_period_s": lifter_period,
         "torque_period_over_lifter_period": period / lifter_period,
+        "torque_lifter_band_period_s": band,
+        "lifter_band_period_over_lifter_period": band / lifter_period,
+        "lifter_band_amplitude_share": band_share,
     }
 
 
@@ -178,7 +200,8 @@ def _fields(path: Path, case, snapshots) -> str:
 # --------------------------------------------------------------------------------------------------- studies
 #: The headline numbers of one mill run in a study's table (mill-speed), from its summary.
 STUDY_COLUMNS = ("mean_power_w", "mean_torque_nm", *TORQUES, "energy_vs_tractions_rel", "lever_arm_vs_tractions_rel",
-                 "repose_angle_deg", "power_repose_w", "torque_period_over_lifter_period", "volume_change_rel",
+                 "repose_angle_deg", "power_repose_w", "torque_period_over_lifter_period",
+                 "lifter_band_period_over_lifter_period", "lifter_band_amplitude_share", "volume_change_rel",
                  "volume_drift_rel", "max_penetration_m", "rods", "rods_mass_kg", "rods_wall_penetration_rel",
                  "time_s", "wall_time_per_simulated_s")
 
