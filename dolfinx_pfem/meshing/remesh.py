@@ -1347,4 +1347,37 @@ def remesh(particles: ParticleMesh, target_size, *, sinks: Sequence[Callable] | 
     tim["output"] = clock() - t1
     tim["total"] = clock() - t0
     rep.timings = tim
+    if rep.merged_triangles:
+        # The merged triangles join boundary nodes across a gap: slivers whose nodes, now interior, only a
+        # further pass removes or smooths (left for the next remesh, one inverted within the steps between).
+        second, rep2 = remesh(out, target_size, boundary=boundary, alpha=alpha, min_quality=min_quality,
+                              smoothing=smoothing, axisymmetric=axisymmetric, next_id=rep.next_id,
+                              remove_factor=remove_factor, boundary_factor=boundary_factor,
+                              insert_factor=insert_factor, corner_angle=corner_angle,
+                              smooth_quality=smooth_quality, smoothing_iterations=smoothing_iterations,
+                              max_rounds=max_rounds)
+        return second, _after_second_pass(rep, rep2)
     return out, rep
+
+
+def _after_second_pass(first: RemeshReport, second: RemeshReport) -> RemeshReport:
+    """The report of a remesh followed by a second pass over its output: counts added, volumes and quality from
+    the end, `source` and `moved` composed back to the first pass's input."""
+    for name in ("removed_unused", "removed_close", "removed_boundary", "removed_orphan", "inserted_interior",
+                 "inserted_boundary", "inserted_recovery", "unrecovered_edges", "located_fallback", "smoothed",
+                 "rounds"):
+        setattr(first, name, getattr(first, name) + getattr(second, name))
+    first.volume_collapse += second.volume_collapse
+    first.nodes_after, first.triangles_after = second.nodes_after, second.triangles_after
+    first.volume_after = second.volume_after
+    first.volume_change = first.volume_after - first.volume_before + first.volume_sink
+    first.quality, first.quality_ok, first.next_id = second.quality, second.quality_ok, second.next_id
+    kept = second.source >= 0
+    source = np.full(second.source.shape, -1, dtype=np.int64)
+    source[kept] = first.source[second.source[kept]]
+    moved = second.moved.copy()
+    moved[kept] |= first.moved[second.source[kept]]
+    first.source, first.moved = source, moved
+    first.timings = {k: first.timings.get(k, 0.0) + second.timings.get(k, 0.0)
+                     for k in set(first.timings) | set(second.timings)}
+    return first
