@@ -149,6 +149,8 @@ class RodCoupling:
         self.vector = fem_petsc.create_vector(self.sensitivity)
         self.response = step.solution.vector.duplicate()
         self.owned = step.msh.geometry.index_map().size_local
+        self.rod_of_tool = np.full(len(contact.tools.tools), -1, dtype=np.int64)   # tool index -> rod, or -1
+        self.rod_of_tool[system.tool_index] = np.arange(len(system.rods))
         self.increment = None
 
     # ------------------------------------------------------------------ pieces
@@ -188,14 +190,15 @@ class RodCoupling:
         its centre at t) per rod, (3R,) (collective)."""
         step, system = self.step, self.system
         forces = -step.contact.nodal_forces()[: self.owned]          # on the rods
-        x = step.msh.geometry.x[: self.owned, :2]
-        closest = step.contact.closest[: self.owned]
-        local = np.zeros((len(system.rods), COMPONENTS))
-        for r, (rod, index) in enumerate(zip(system.rods, system.tool_index)):
-            mine = closest == index
-            arm = x[mine] - rod.centre(t)
-            f = forces[mine]
-            local[r] = f[:, 0].sum(), f[:, 1].sum(), (arm[:, 0] * f[:, 1] - arm[:, 1] * f[:, 0]).sum()
+        rod = self.rod_of_tool[step.contact.closest[: self.owned]]
+        mine = rod >= 0
+        rod, f = rod[mine], forces[mine]
+        arm = step.msh.geometry.x[: self.owned, :2][mine] - system.centres(t)[rod]
+        n_rods = len(system.rods)
+        local = np.stack([np.bincount(rod, weights=f[:, 0], minlength=n_rods),
+                          np.bincount(rod, weights=f[:, 1], minlength=n_rods),
+                          np.bincount(rod, weights=arm[:, 0] * f[:, 1] - arm[:, 1] * f[:, 0], minlength=n_rods)],
+                         axis=1)
         return step.comm.allreduce(local, op=MPI.SUM).ravel()
 
     # ------------------------------------------------------------------ the coupled solve

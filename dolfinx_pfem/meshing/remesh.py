@@ -817,6 +817,30 @@ def _merge_triangles(Y, S, NB, area, kept, good, real, Bx, h_of, merge_factor, i
         k = idx.size
         hit = blocked[:k] | blocked[k:].reshape(k, 3).any(axis=1)
         merged[idx[hit]] = False
+    return _without_new_pinches(S, kept, merged, Y.shape[0])
+
+
+def _pinches(tris, n):
+    """Vertices where the triangles meet at a point only (more than two boundary edges): DOLFINx's parallel mesh
+    duplicates such a vertex when its two fans fall on different ranks (its shared vertices come from shared
+    facets), and the gathered state no longer matches the particles."""
+    if tris.shape[0] == 0:
+        return np.zeros(n, dtype=bool)
+    return np.bincount(_boundary_edges(tris, n).reshape(-1), minlength=n) > 2
+
+
+def _without_new_pinches(S, kept, merged, n, rounds: int = 6):
+    """`merged` without the triangles that would touch a vertex where kept ∪ merged meets at a point only and kept
+    alone did not (a merge bridging two portions at a single vertex)."""
+    before = _pinches(S[kept], n)
+    for _ in range(rounds):
+        if not merged.any():
+            break
+        new = _pinches(S[kept | merged], n) & ~before
+        touching = merged & new[S].any(axis=1)
+        if not touching.any():
+            break
+        merged = merged & ~touching
     return merged
 
 
