@@ -215,19 +215,19 @@ class RodCoupling:
         base_tool = c.tool_increment.x.array.copy()
         base_solution = step.solution.x.array.copy()
         normal = c.normal.x.array.reshape(-1, 2)[contact.v_dof]
-        closest = contact.closest
-        in_contact = step.comm.allreduce(np.array([np.count_nonzero(closest[: self.owned] == index)
-                                                   for index in system.tool_index]), op=MPI.SUM)
+        rod_of_node = self.rod_of_tool[contact.closest]           # the rod each node is closest to, or −1
+        owned_rods = rod_of_node[: self.owned]
+        in_contact = step.comm.allreduce(np.bincount(owned_rods[owned_rods >= 0], minlength=n_rods), op=MPI.SUM)
 
         loads0 = self._loads(t)
         gap0 = base_gap[contact.q_dof]
         tool0 = base_tool.reshape(-1, 2)[contact.v_dof]
         stiffness = np.zeros((COMPONENTS * n_rods, COMPONENTS * n_rods))
         columns = []                                   # (column, solution response, gap and tool directions)
-        for r, (rod, index) in enumerate(zip(system.rods, system.tool_index)):
+        for r, rod in enumerate(system.rods):
             if in_contact[r] == 0:
                 continue
-            mine = closest == index
+            mine = rod_of_node == r
             for component in range(COMPONENTS):
                 gap, tool = self._directions(normal, mine, rod.radius, component)
                 self._set_fields(gap, tool, self.gap_direction, self.tool_direction)
