@@ -181,7 +181,8 @@ class MeshConfig:
                                doc="element quality below which the mesh is rebuilt")
     merge_factor: float = param(0.0, unit="1", ge=0, le=2,
                                 doc="merge the material where two free-surface portions meet (a slit, a landing "
-                                    "cascade) across gaps narrower than merge_factor · size (0: never)")
+                                    "cascade) across gaps narrower than merge_factor · size, the free surface nearby "
+                                    "giving the gap's volume back (0: never)")
     cell_transfer: str = param("containing_cell", choices=("containing_cell", "projection"),
                                doc="history transfer at a remesh: value of the old cell containing the new "
                                    "centroid (sharp, not conservative) or conservative projection (smears)")

@@ -511,19 +511,36 @@ def _loops(mesh):
 
 
 def test_merging_closes_a_narrow_gap():
-    """Two blocks 0.2 h apart (h 0.05) are two bodies without merging and one with merge_factor 1: the gap's
-    void triangles join, the volume grows by the gap's area 0.5 × 0.01 = 5e-3 (within 1 %: the Delaunay
-    triangles of the gap cover it exactly, the blocks' nodes being aligned), reported as volume_merged;
-    the mesh is valid, one boundary loop, min shape > 0.3."""
-    h, gap = 0.05, 0.01
+    """Two blocks 0.1 h apart (h 0.05) are two bodies without merging and one with merge_factor 1: the gap's
+    void triangles join, adding the gap's area 0.5 × 0.005 = 2.5e-3 (within 1 %: the Delaunay triangles of the gap
+    cover it exactly, the blocks' nodes being aligned), reported as volume_merged; the mesh is valid, one
+    boundary loop, min shape > 0.3.  Without compaction that is the volume change; with it (the default) the
+    free surface gives it back to rounding, every moved node a boundary node moved inward by at most 0.05 h,
+    none at the floor (an obstacle below y = 0), the triangles the same."""
+    h, gap = 0.05, 0.005
     mesh = two_blocks(gap, h)
     apart, rep0 = remesh(copy_mesh(mesh), h)
     assert _loops(apart) == 2 and rep0.volume_merged == 0.0
-    joined, rep = remesh(copy_mesh(mesh), h, merge_factor=1.0)
-    joined.check()
-    assert _loops(joined) == 1
+    floor = [lambda p: p[:, 1] < 0.0]
+    plain, rep = remesh(copy_mesh(mesh), h, merge_factor=1.0, compact=False, obstacles=floor)
+    plain.check()
+    assert _loops(plain) == 1
     assert rep.volume_merged == pytest.approx(0.5 * gap, rel=0.01)
     assert rep.volume_change == pytest.approx(rep.volume_merged, rel=1e-9)
+    assert rep.quality["inverted"] == 0 and rep.quality["min_shape"] > 0.3
+
+    joined, rep = remesh(copy_mesh(mesh), h, merge_factor=1.0, obstacles=floor)
+    joined.check()
+    np.testing.assert_array_equal(joined.triangles, plain.triangles)
+    assert rep.volume_compacted == pytest.approx(rep.volume_merged, rel=1e-9)
+    assert abs(rep.volume_change) < 1e-9 * rep.volume_before
+    move = joined.points - plain.points
+    moved = np.nonzero(np.hypot(*move.T) > 0.0)[0]
+    assert moved.size == rep.compacted_nodes > 0
+    assert np.isin(moved, joined.boundary_edges).all()
+    assert np.hypot(*move.T).max() <= 0.05 * h * (1 + 1e-9)
+    assert (plain.points[moved, 1] > 1e-9).all()
+    assert rep.moved[moved].all()
     assert rep.quality["inverted"] == 0 and rep.quality["min_shape"] > 0.3
 
 

@@ -45,7 +45,12 @@
    ``smooth_quality`` are moved to the mean of their neighbours (Laplacian), in independent sets,
    accepting a move only if every adjacent triangle stays positive and the worst shape of the
    patch improves.  Interior moves do not change the union of the triangles, so no volume.
-7. **Output.**  Boundary edges and markers (a new boundary edge inherits the marker of the ``B``
+7. **Merging** (``merge_factor > 0``, material surface only): void triangles across gaps narrower than
+   ``merge_factor·h`` between two boundary portions, and small enclosed pockets, join the material
+   (:func:`_merge_triangles`; a cascade landing on the bed); a second pass then cleans the slivers, and the
+   free surface near the merge moves inward by the merged volume (:func:`_compact_free_surface`, at most
+   ``0.05·h`` per node): the gap held air, and the material's volume is kept.
+8. **Output.**  Boundary edges and markers (a new boundary edge inherits the marker of the ``B``
    edge it lies on, else ``FREE_SURFACE``), particle ids (old particles keep theirs; new ones get
    fresh ids from ``next_id``, above any id used so far), a map ``source`` from new rows to old
    rows (``-1`` for inserted nodes) and the mask ``moved`` of kept particles whose position the
@@ -224,7 +229,8 @@ class RemeshReport:
     ``volume_change``, the change made by the remesh itself); ``volume_collapse`` is the part of
     it made by the boundary coarsening (zero up to rounding by construction).  With the alpha
     shape, ``volume_created``/``volume_lost`` are the volumes of the kept triangles outside the
-    old domain and of the old domain not covered (centroid classification).
+    old domain and of the old domain not covered (centroid classification).  ``volume_merged`` is what merging
+    added, ``volume_compacted`` what the free surface near it then gave back (:func:`_compact_free_surface`).
     """
 
     boundary: str
@@ -253,6 +259,8 @@ class RemeshReport:
     volume_created: float = 0.0
     volume_lost: float = 0.0
     volume_merged: float = 0.0
+    volume_compacted: float = 0.0
+    compacted_nodes: int = 0
     merged_triangles: int = 0
     inverted_before: int = 0
     quality_before: dict = field(default_factory=dict)
@@ -844,6 +852,90 @@ def _without_new_pinches(S, kept, merged, n, rounds: int = 6):
     return merged
 
 
+#: Largest inward move of a free-surface node by :func:`_compact_free_surface`, in local sizes ``h``.
+COMPACTION_MAX_MOVE = 0.05
+#: Radius, in local sizes ``h``, around the merged triangles within which the free surface compensates a merge
+#: (doubled until the nodes there can take the volume at :data:`COMPACTION_MAX_MOVE`).
+COMPACTION_RADIUS = 4.0
+
+
+def _compact_free_surface(X, K, volume, near, h_of, obstacles, axisymmetric):
+    """Move free-surface nodes inward so that the triangles lose ``volume`` (m², or m³ in axisymmetry): the air a
+    merge closed is squeezed out of the landed material instead of becoming material.
+
+    The nodes moved are the boundary nodes with two boundary edges (no pinch) whose outward probe at ``0.5·h``
+    is in no obstacle (not at a tool), within :data:`COMPACTION_RADIUS`·h of a point of ``near`` (the merged
+    triangles' centroids; the radius doubles until their capacity suffices); each moves by the same fraction
+    of its local ``h`` (at most :data:`COMPACTION_MAX_MOVE`) along its inward vertex normal.  The fraction is
+    found by secant iterations on the exact volume of the triangles around them; a node whose triangles would
+    lose more than half their area is left out.  Returns ``(X, moved_nodes, volume_removed)``."""
+    n = X.shape[0]
+    none = (X, np.zeros(0, dtype=np.int64), 0.0)
+    if volume <= 0.0 or K.shape[0] == 0 or near.shape[0] == 0:
+        return none
+    edges = _boundary_edges(K, n)
+    degree = np.bincount(edges.reshape(-1), minlength=n)
+    tangent = X[edges[:, 1]] - X[edges[:, 0]]
+    inward_edge = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)      # material on the left: left normal
+    normal = np.zeros((n, 2))
+    np.add.at(normal, edges[:, 0], inward_edge)
+    np.add.at(normal, edges[:, 1], inward_edge)
+    length = np.hypot(*normal.T)
+    candidates = np.nonzero((degree == 2) & (length > 0.0))[0]
+    normal[candidates] /= length[candidates, None]
+    h = h_of(X[candidates])
+    if obstacles and candidates.size:
+        probes = X[candidates] - 0.5 * h[:, None] * normal[candidates]
+        blocked = np.zeros(candidates.size, dtype=bool)
+        for inside_obstacle in obstacles:
+            blocked |= np.asarray(inside_obstacle(probes), dtype=bool).reshape(-1)
+        candidates, h = candidates[~blocked], h[~blocked]
+    if candidates.size == 0:
+        return none
+    distance = cKDTree(near).query(X[candidates])[0]
+    half_edges = np.zeros(n)
+    edge_length = np.hypot(*tangent.T)
+    np.add.at(half_edges, edges[:, 0], 0.5 * edge_length)
+    np.add.at(half_edges, edges[:, 1], 0.5 * edge_length)
+    weight = 2.0 * np.pi * X[:, 0] if axisymmetric else np.ones(n)
+    radius = COMPACTION_RADIUS
+    while True:
+        chosen = distance < radius * h
+        capacity = float((COMPACTION_MAX_MOVE * h[chosen] * half_edges[candidates[chosen]]
+                          * weight[candidates[chosen]]).sum())
+        if capacity >= volume or chosen.all():
+            break
+        radius *= 2.0
+    nodes, step = candidates[chosen], h[chosen]
+    for _ in range(3):
+        touched = np.isin(K, nodes).any(axis=1)
+        T = K[touched]
+        before = triangle_volumes(X, T, axisymmetric)
+
+        def lost(fraction):
+            Y = X.copy()
+            Y[nodes] += fraction * step[:, None] * normal[nodes]
+            return float(before.sum() - triangle_volumes(Y, T, axisymmetric).sum()), Y
+
+        previous, previous_removed = 0.0, 0.0
+        fraction = min(COMPACTION_MAX_MOVE, volume / float((step * half_edges[nodes] * weight[nodes]).sum()))
+        removed, Y = lost(fraction)
+        for _ in range(8):                      # secant on a quadratic (cubic in axisymmetry) in the fraction
+            if abs(removed - volume) <= 1e-12 * volume or removed == previous_removed:
+                break
+            previous, previous_removed, fraction = fraction, removed, min(
+                COMPACTION_MAX_MOVE, fraction + (volume - removed) * (fraction - previous) / (removed - previous_removed))
+            removed, Y = lost(fraction)
+        shrunk = triangle_volumes(Y, T, axisymmetric) < 0.5 * before
+        if not shrunk.any():
+            return Y, nodes, removed
+        nodes_keep = ~np.isin(nodes, T[shrunk])
+        nodes, step = nodes[nodes_keep], step[nodes_keep]
+        if nodes.size == 0:
+            return none
+    return none
+
+
 # ============================================================================ smoothing
 def _shape_of(coords):
     """Knupp shape of triangles given as ``(K, 3, 2)`` coordinates."""
@@ -979,7 +1071,7 @@ def remesh(particles: ParticleMesh, target_size, *, sinks: Sequence[Callable] | 
            sink_rule: str = "node", sink_marker: int = FREE_SURFACE,
            remove_factor: float = 0.5, boundary_factor: float = 0.25, insert_factor: float = 1.5,
            corner_angle: float = 30.0, smooth_quality: float = 0.7, smoothing_iterations: int = 6,
-           max_rounds: int = 12, merge_factor: float = 0.0,
+           max_rounds: int = 12, merge_factor: float = 0.0, compact: bool = True,
            obstacles: Sequence[Callable] = ()) -> tuple[ParticleMesh, RemeshReport]:
     """One PFEM remesh of ``particles`` (moved nodes, old connectivity); see the module doc.
 
@@ -1013,6 +1105,8 @@ def remesh(particles: ParticleMesh, target_size, *, sinks: Sequence[Callable] | 
             when it spans a gap narrower than ``merge_factor * h`` between two boundary portions (vertices at
             least :data:`MERGE_CHAIN_GAP` boundary edges apart, or on different loops), and so do enclosed void
             pockets of area below ``(merge_factor * h)**2``; see :func:`_merge_triangles`.
+        compact: after a merge, move the free surface near it inward by the merged volume
+            (:func:`_compact_free_surface`): a merge closes air, not creates material.
         obstacles: predicates ``(N, 2) points -> (N,) bool``, true inside rigid bodies (tools at the remesh
             time): no merged triangle has its centroid or an edge midpoint there.
 
@@ -1287,6 +1381,7 @@ def remesh(particles: ParticleMesh, target_size, *, sinks: Sequence[Callable] | 
             vm = area[merged] if not axisymmetric else 2.0 * np.pi * area[merged] * Y[S[merged], 0].mean(axis=1)
             rep.volume_merged = float(vm.sum())
             rep.merged_triangles = int(merged.sum())
+            merged_at = Y[S[merged]].mean(axis=1)
             kept = kept | merged
     else:
         cen = Y[S].mean(axis=1)
@@ -1380,7 +1475,19 @@ def remesh(particles: ParticleMesh, target_size, *, sinks: Sequence[Callable] | 
                               insert_factor=insert_factor, corner_angle=corner_angle,
                               smooth_quality=smooth_quality, smoothing_iterations=smoothing_iterations,
                               max_rounds=max_rounds)
-        return second, _after_second_pass(rep, rep2)
+        rep = _after_second_pass(rep, rep2)
+        if compact:
+            points, nodes, rep.volume_compacted = _compact_free_surface(
+                second.points, second.triangles, rep.volume_merged, merged_at, h_of, obstacles, axisymmetric)
+            rep.compacted_nodes = int(nodes.size)
+            second = ParticleMesh(points=points, triangles=second.triangles, boundary_edges=second.boundary_edges,
+                                  boundary_markers=second.boundary_markers, particle_id=second.particle_id)
+            rep.moved[nodes[rep.source[nodes] >= 0]] = True
+            rep.volume_after = second.volume(axisymmetric)
+            rep.volume_change = rep.volume_after - rep.volume_before + rep.volume_sink
+            rep.quality = quality_report(second.points, second.triangles)
+            rep.quality_ok = bool(rep.quality["min_shape"] >= min_quality and rep.quality["inverted"] == 0)
+        return second, rep
     return out, rep
 
 
