@@ -91,6 +91,18 @@ def test_steady_revolution_means_and_repose_estimate():
 
 
 @pytest.mark.serial
+def test_interval_mean_is_the_time_average_of_the_steps():
+    """The output row's torque is the per-step values weighted by the steps' lengths; each output starts anew."""
+    interval = mill.IntervalMean()
+    interval.add({"torque_tractions_nm": 1.0, "drum_power_w": 2.0}, 1e-3)
+    interval.add({"torque_tractions_nm": 4.0, "drum_power_w": 2.0}, 3e-3)
+    means = interval.means()
+    assert means["torque_tractions_nm"] == pytest.approx(3.25) and means["drum_power_w"] == pytest.approx(2.0)
+    interval.add({"torque_tractions_nm": -1.0, "drum_power_w": 0.0}, 5e-4)
+    assert interval.means() == {"torque_tractions_nm": pytest.approx(-1.0), "drum_power_w": 0.0}
+
+
+@pytest.mark.serial
 def test_step_towards_never_leaves_a_sliver():
     assert step_towards(1e-3, 0.0, 0.01, 1e-6) == 1e-3
     assert step_towards(1e-3, 0.0, 1.5e-3, 1e-6) == pytest.approx(0.75e-3)

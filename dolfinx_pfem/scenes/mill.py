@@ -17,6 +17,10 @@ Three estimates of the torque the motor must apply (positive when it drives the 
 - lever arm: M g x_cm, the moment of the charge's weight about the axis (x_cm its centroid's abscissa);
   angular momentum balance makes its mean over a steady revolution equal the mean driving torque.
 
+In `timeseries.csv` the traction and energy torques and the powers are means over each output interval of
+their values at every step (a sample per output would alias the impacts into the spectrum); the lever arm, the
+kinetic energy and the centroid are the values at the output time.
+
 The dynamic angle of repose θ_r is the slope of a straight line fitted to the free surface (boundary nodes
 farther than one element from the drum); the classical torque-arm estimate of the power is
 P = M g d_c sin θ_r ω with d_c the distance from the axis to the centroid of the charge at rest.
@@ -143,6 +147,7 @@ def run(case: Case, outdir: Path) -> dict:
     series = TableWriter(comm, outdir / "timeseries.csv", TIMESERIES_COLUMNS)
     rod_table = TableWriter(comm, outdir / "rods.csv", ROD_COLUMNS) if rods else None
     history, snapshots = [], []
+    interval = IntervalMean()
     snapshot_times = [0.0, mill.ramp_time, end]
 
     def snapshot(t):
@@ -157,7 +162,8 @@ def run(case: Case, outdir: Path) -> dict:
 
     def record(t, dt):
         step = domain.step
-        row = torque_estimates(step, drum, t, mass, depth, case.gravity, system)
+        row = interval.means()
+        row.update(charge_state(step, t, mass, depth, case.gravity, system))
         row.update({"time_s": t, "dt_s": dt, "nodes": step.node_count(), "drum_angle_rad": drum.angle(t),
                     "drum_speed_rad_s": drum.angular_velocity(t),
                     "repose_angle_deg": repose_angle(domain, tools, t, case.mesh.size),
@@ -182,10 +188,10 @@ def run(case: Case, outdir: Path) -> dict:
         while t < end * (1.0 - 1e-12):
             stops = [next_output, end] + ([mill.ramp_time] if t < mill.ramp_time else [])
             clipped = step_towards(proposed, t, min(stops), case.time.min_dt)
-            output_step = t + clipped >= min(next_output, end) * (1.0 - 1e-9)
-            dt = advance(domain.step, clipped, control, t, store_reactions=output_step)
+            dt = advance(domain.step, clipped, control, t, store_reactions=True)
             t += dt
             steps += 1
+            interval.add(drum_torques(domain.step, drum, t, depth), dt)
             domain.step_taken()
             if t >= next_output * (1.0 - 1e-9) or t >= end * (1.0 - 1e-12):
                 record(t, dt)
@@ -210,6 +216,8 @@ def run(case: Case, outdir: Path) -> dict:
                "volume_change_rel": domain.ledger.material_change(volume) / domain.ledger.initial,
                "volume_drift_rel": volume / domain.ledger.initial - 1.0,
                "volume_merged_rel": sum(report.volume_merged for report in domain.reports) / domain.ledger.initial,
+               "volume_compacted_rel": sum(report.volume_compacted for report in domain.reports)
+               / domain.ledger.initial,
                "volume_ledger": domain.ledger.as_dict(volume)}
     summary["rods"] = len(rods)
     summary["rods_mass_kg"] = rods_mass
@@ -245,12 +253,35 @@ def charge_centroid(step) -> np.ndarray:
     return sums[1:] / sums[0]
 
 
-def torque_estimates(step, drum, t: float, mass: float, depth: float, gravity: float, rods=None) -> dict:
-    """The driving torque of the drum by tractions, by energy balance and by the weight's lever arm (N·m, full
-    depth, counter-clockwise positive), and the energy budget's terms (W, J), after an output step (collective).
+class IntervalMean:
+    """Time means of per-step values over the output interval (``add`` each step, ``means`` at an output time,
+    which starts the next interval).  The torques carry the cascade's impacts and the lifters' passage at
+    frequencies far above the output rate: sampled once per output they alias into the spectrum (at 65 %
+    of critical speed the 0.01 s samples put a peak at 14 per revolution); the interval mean is their exact
+    average (the energy-balance torque's kinetic-energy term telescopes to ΔK over the interval)."""
 
-    With free rods (`rods.RodSystem`), the lever arm adds their weight's moment; the energy balance needs no
-    change: the rods' share of the tools' power is the material's work on them, which is not the drum's."""
+    def __init__(self):
+        self._sums: dict[str, float] = {}
+        self._duration = 0.0
+
+    def add(self, values: dict, dt: float) -> None:
+        for key, value in values.items():
+            self._sums[key] = self._sums.get(key, 0.0) + value * dt
+        self._duration += dt
+
+    def means(self) -> dict:
+        out = {key: total / self._duration for key, total in self._sums.items()} if self._duration > 0 else {}
+        self._sums, self._duration = {}, 0.0
+        return out
+
+
+def drum_torques(step, drum, t: float, depth: float) -> dict:
+    """The driving torque of the drum over the step just taken, by tractions and by energy balance (N·m, full
+    depth, counter-clockwise positive), and the energy budget's powers (W), from the step's stored reactions
+    and powers (collective).
+
+    With free rods (`rods.RodSystem`) the energy balance needs no change: the rods' share of the tools' power is
+    the material's work on them, which is not the drum's."""
     owned = step.msh.geometry.index_map().size_local
     loads = step.contact.tool_loads(step.contact_forces, owned, t)
     powers = step.powers
@@ -259,13 +290,18 @@ def torque_estimates(step, drum, t: float, mass: float, depth: float, gravity: f
     drum_power = (powers["kinetic_energy_rate"] + powers["internal"] - powers["gravity"] - powers["slip_power"]
                   - others) * depth
     omega = drum.angular_velocity(t)
-    centroid = charge_centroid(step)
     return {"torque_tractions_nm": -loads[0]["torque_nm"] * depth,
             "torque_energy_nm": drum_power / omega if omega > 0.0 else float("nan"),
-            "torque_lever_arm_nm": mass * gravity * centroid[0] + (rods.moment_of_weight(t) * depth if rods else 0.0),
-            "kinetic_energy_j": step.kinetic_energy() * depth, "internal_power_w": powers["internal"] * depth,
-            "gravity_power_w": powers["gravity"] * depth, "slip_power_w": powers["slip_power"] * depth,
-            "drum_power_w": powers[f"tool_power:{drum.name}"] * depth,
+            "internal_power_w": powers["internal"] * depth, "gravity_power_w": powers["gravity"] * depth,
+            "slip_power_w": powers["slip_power"] * depth, "drum_power_w": powers[f"tool_power:{drum.name}"] * depth}
+
+
+def charge_state(step, t: float, mass: float, depth: float, gravity: float, rods=None) -> dict:
+    """The lever-arm torque M g x_cm (N·m, full depth; with free rods, plus their weight's moment), the kinetic
+    energy (J) and the centroid (m) of the charge at time `t` (collective)."""
+    centroid = charge_centroid(step)
+    return {"torque_lever_arm_nm": mass * gravity * centroid[0] + (rods.moment_of_weight(t) * depth if rods else 0.0),
+            "kinetic_energy_j": step.kinetic_energy() * depth,
             "centroid_x_m": float(centroid[0]), "centroid_y_m": float(centroid[1])}
 
 
