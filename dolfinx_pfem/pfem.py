@@ -63,7 +63,7 @@ def _split(stacked: np.ndarray, like: dict, names) -> dict:
 
 
 QUALITY_DEGRADATION = 0.8
-"""The quality trigger fires below this share of the worst shape the last remesh left (see `PfemDomain.due`)."""
+"""The quality trigger fires on a cell below this share of its shape after the last remesh (see `PfemDomain.due`)."""
 
 
 @dataclass
@@ -153,7 +153,7 @@ class PfemDomain:
         self.step = self.build_step(self.bundle)
         self.ledger = VolumeLedger(initial=self.step.volume())
         self.steps_since_remesh = 0
-        self.quality_after_remesh = 1.0          # worst shape the last remesh left (it cannot always do better)
+        self.shape_after_remesh = self.cell_shapes()    # owned cells' shapes as the last remesh left them
         self.retired_step_timings: dict = {}     # the time steps' phase totals on the meshes remeshed away
         self.next_id = None
         self.tracer_cells = np.empty(0, dtype=np.int64)     # rank 0: triangle row per tracer (−1: left)
@@ -193,23 +193,27 @@ class PfemDomain:
         out[alive] = np.einsum("ij,ijk->ik", self.tracer_bary[alive], corners)
         return out
 
-    def worst_quality(self) -> float:
-        """Smallest Knupp shape metric of the current (moved) cells; orientation-independent (collective)."""
+    def cell_shapes(self) -> np.ndarray:
+        """Knupp shape metric of the owned (moved) cells, orientation-independent (local)."""
         coordinates = self.step.cell_coordinates()[: self.step.num_owned_cells]
         triangles = np.arange(coordinates.shape[0] * 3).reshape(-1, 3)
-        metric = np.abs(shape_metric(coordinates.reshape(-1, 2), triangles))
-        return self.comm.allreduce(float(metric.min(initial=1.0)), op=MPI.MIN)
+        return np.abs(shape_metric(coordinates.reshape(-1, 2), triangles))
+
+    def worst_quality(self) -> float:
+        """Smallest shape metric of the current cells (collective)."""
+        return self.comm.allreduce(float(self.cell_shapes().min(initial=1.0)), op=MPI.MIN)
 
     def due(self) -> bool:
-        """Remesh now? Every `settings.every` steps, or when the worst shape falls below `min_quality` and below
-        QUALITY_DEGRADATION of what the last remesh left (collective). A remesh cannot always lift a boundary
-        sliver (its nodes are material-surface nodes, never smoothed): re-triggering on it remeshed the mill at
-        62 % of its steps, half of the run's wall time."""
+        """Remesh now? Every `settings.every` steps, or when a cell's shape falls below `min_quality` and below
+        QUALITY_DEGRADATION of its own shape after the last remesh (collective). A remesh cannot always lift a
+        boundary sliver (its nodes are material-surface nodes, never smoothed): re-triggering on it remeshed the
+        mill at 62 % of its steps, half of the run's wall time; a threshold from the worst shape the remesh left
+        instead let a sliver near a lifter collapse unseen (the mill at 65 % stopped on it)."""
         every = self.settings.every
         if every and self.steps_since_remesh >= every:
             return True
-        threshold = min(self.settings.min_quality, QUALITY_DEGRADATION * self.quality_after_remesh)
-        return self.worst_quality() < threshold
+        threshold = np.minimum(self.settings.min_quality, QUALITY_DEGRADATION * self.shape_after_remesh)
+        return bool(self.comm.allreduce(bool((self.cell_shapes() < threshold).any()), op=MPI.LOR))
 
     def step_timings(self) -> dict:
         """The time steps' wall-clock seconds per phase and counts, summed over every mesh of the run."""
@@ -282,7 +286,7 @@ class PfemDomain:
         self.ledger.sinks += report.volume_sink
         self.ledger.remeshing += report.volume_change
         self.steps_since_remesh = 0
-        self.quality_after_remesh = float(report.quality.get("min_shape", 1.0))
+        self.shape_after_remesh = self.cell_shapes()
         self.reports.append(report)
         return report
 

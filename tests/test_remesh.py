@@ -582,6 +582,33 @@ def test_merging_fills_an_enclosed_pocket_only_when_small():
             assert _loops(out) == 2 and rep.volume_merged == 0.0
 
 
+def test_a_film_too_thin_to_mesh_tears():
+    """Beside a block (h 0.05) a film 3 h long and 0.002 h thick, one element across: its six triangles have all
+    three vertices on the boundary and shape ~0.002 (< TEAR_SHAPE).  The remesh drops them (their area
+    3 h × 0.002 h, reported as volume_torn, the only volume change) and their nodes with them; the block stays."""
+    h = 0.05
+    block = rectangle(0.5, 0.5, h, comm=SELF)
+    thickness = 0.002 * h
+    x = 0.6 + h * np.arange(4)
+    film = np.vstack([np.stack([x, np.zeros(4)], 1), np.stack([x, np.full(4, thickness)], 1)])
+    n = block.num_points
+    quads = [(n + i, n + i + 1, n + 5 + i, n + 4 + i) for i in range(3)]
+    film_triangles = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
+    points = np.vstack([block.points, film])
+    triangles = np.vstack([block.triangles, film_triangles])
+    assert (triangle_volumes(points, film_triangles) > 0).all()
+    boundary = boundary_edges_of(triangles)
+    with_film = ParticleMesh(points, triangles, boundary, np.full(len(boundary), FREE_SURFACE, np.int32),
+                             np.arange(points.shape[0]))
+    out, rep = remesh(with_film, h)
+    out.check()
+    torn = 3 * h * thickness
+    assert rep.torn_triangles >= 6 and rep.volume_torn == pytest.approx(torn, rel=1e-6)
+    assert rep.volume_change == pytest.approx(-torn, rel=1e-6)
+    assert out.volume(False) == pytest.approx(0.25, rel=1e-9)
+    assert out.points[:, 0].max() <= 0.5 + 1e-12
+
+
 def test_boundary_neighbourhood_through_a_pinch():
     """A square loop 0-1-2-3 and a pentagon 3-4-5-6-7 touching at node 3 (non-manifold): within 3 boundary edges
     of node 1 are 0, 2, 3 and, through the pinch, 4 and 7; nodes 5 and 6 (4 edges away) are not."""

@@ -230,7 +230,8 @@ class RemeshReport:
     it made by the boundary coarsening (zero up to rounding by construction).  With the alpha
     shape, ``volume_created``/``volume_lost`` are the volumes of the kept triangles outside the
     old domain and of the old domain not covered (centroid classification).  ``volume_merged`` is what merging
-    added, ``volume_compacted`` what the free surface near it then gave back (:func:`_compact_free_surface`).
+    added, ``volume_compacted`` what the free surface near it then gave back (:func:`_compact_free_surface`),
+    ``volume_torn`` that of the flat slivers across films too thin to mesh (:func:`_torn_slivers`).
     """
 
     boundary: str
@@ -261,6 +262,8 @@ class RemeshReport:
     volume_merged: float = 0.0
     volume_compacted: float = 0.0
     compacted_nodes: int = 0
+    volume_torn: float = 0.0
+    torn_triangles: int = 0
     merged_triangles: int = 0
     inverted_before: int = 0
     quality_before: dict = field(default_factory=dict)
@@ -937,6 +940,35 @@ def _compact_free_surface(X, K, volume, near, h_of, obstacles, axisymmetric):
 
 
 # ============================================================================ smoothing
+#: A kept triangle whose three vertices are boundary nodes and whose shape is below this is a film of material
+#: thinner than the mesh resolves (a layer left on a lifter, a filament): it tears (:func:`_torn_slivers`).
+TEAR_SHAPE = 0.02
+
+
+def _torn_slivers(Y, S, kept, Bx):
+    """Mask over ``S`` of the kept triangles to drop: shape below :data:`TEAR_SHAPE` with all three vertices on the
+    reference boundary ``Bx`` (across a film one element thick, or an ear of a folded boundary), never so that
+    two portions then meet at a single vertex.  Their volume leaves the material (reported)."""
+    on_boundary = np.zeros(Y.shape[0], dtype=bool)
+    on_boundary[Bx.reshape(-1)] = True
+    candidate = kept & on_boundary[S].all(axis=1)
+    torn = np.zeros(S.shape[0], dtype=bool)
+    if not candidate.any():
+        return torn
+    idx = np.nonzero(candidate)[0]
+    torn[idx[np.abs(_shape_of(Y[S[idx]])) < TEAR_SHAPE]] = True
+    before = _pinches(S[kept], Y.shape[0])
+    for _ in range(6):
+        if not torn.any():
+            break
+        new = _pinches(S[kept & ~torn], Y.shape[0]) & ~before
+        touching = torn & new[S].any(axis=1)
+        if not touching.any():
+            break
+        torn &= ~touching
+    return torn
+
+
 def _shape_of(coords):
     """Knupp shape of triangles given as ``(K, 3, 2)`` coordinates."""
     a, b, c = coords[:, 0], coords[:, 1], coords[:, 2]
@@ -1383,6 +1415,12 @@ def remesh(particles: ParticleMesh, target_size, *, sinks: Sequence[Callable] | 
             rep.merged_triangles = int(merged.sum())
             merged_at = Y[S[merged]].mean(axis=1)
             kept = kept | merged
+        torn = _torn_slivers(Y, S, kept, Bx)
+        if torn.any():
+            vt = area[torn] if not axisymmetric else 2.0 * np.pi * area[torn] * Y[S[torn], 0].mean(axis=1)
+            rep.volume_torn = float(vt.sum())
+            rep.torn_triangles = int(torn.sum())
+            kept = kept & ~torn
     else:
         cen = Y[S].mean(axis=1)
         in_old = locator().locate(cen) >= 0
@@ -1496,9 +1534,10 @@ def _after_second_pass(first: RemeshReport, second: RemeshReport) -> RemeshRepor
     the end, `source` and `moved` composed back to the first pass's input."""
     for name in ("removed_unused", "removed_close", "removed_boundary", "removed_orphan", "inserted_interior",
                  "inserted_boundary", "inserted_recovery", "unrecovered_edges", "located_fallback", "smoothed",
-                 "rounds"):
+                 "rounds", "torn_triangles"):
         setattr(first, name, getattr(first, name) + getattr(second, name))
     first.volume_collapse += second.volume_collapse
+    first.volume_torn += second.volume_torn
     first.nodes_after, first.triangles_after = second.nodes_after, second.triangles_after
     first.volume_after = second.volume_after
     first.volume_change = first.volume_after - first.volume_before + first.volume_sink

@@ -218,6 +218,7 @@ def run(case: Case, outdir: Path) -> dict:
                "volume_merged_rel": sum(report.volume_merged for report in domain.reports) / domain.ledger.initial,
                "volume_compacted_rel": sum(report.volume_compacted for report in domain.reports)
                / domain.ledger.initial,
+               "volume_torn_rel": sum(report.volume_torn for report in domain.reports) / domain.ledger.initial,
                "volume_ledger": domain.ledger.as_dict(volume)}
     summary["rods"] = len(rods)
     summary["rods_mass_kg"] = rods_mass
