@@ -8,7 +8,7 @@ the contact normal N = −n (out of the material, into the tool) and the tangent
 
   gap         g = d + n·Δu                          (linearised; > 0 open, < 0 penetrating)
   slip        s = τ·(Δu − Δu_tool)                  (relative tangential displacement of the step)
-  Nitsche     P_N = σ_NN(Δu, p) + γ g,  P_T = σ_Nτ(Δu, p) − γ s,  γ = γ0 E / h
+  Nitsche     P_N = σ_NN(Δu, p) + γ g,  P_T = σ_Nτ(Δu, p) − γ s,  γ = γ0 E / h  (h: `nitsche_size`)
 
 The material's contact traction is t = t_N N + t_T τ with (Coulomb, contact pressure λ = −t_N ≥ 0)
 
@@ -73,13 +73,22 @@ def in_plane(t):
     return ufl.as_matrix([[t[0, 0], t[0, 1]], [t[1, 0], t[1, 1]]])
 
 
+def nitsche_size(msh):
+    """The h of γ = γ0 E / h at a boundary facet F of a cell K, m: the cell's diameter, or, if smaller, its
+    height over F scaled to equal the diameter on an equilateral cell, (2/√3)·2|K|/|F|.  The stress term's
+    inverse estimate grows like 1/height: with the diameter, nodes of slivers lying along the drum burst to
+    16 m/s and the mill at 65 % of critical speed stopped at 2.15 s; with this h it ran to the end."""
+    height = 2.0 * ufl.CellVolume(msh) / ufl.FacetArea(msh)
+    return ufl.min_value(ufl.CellDiameter(msh), (2.0 / 3.0 ** 0.5) * height)
+
+
 def nitsche_quantities(msh, du, p, deviatoric_stress, c: ContactCoefficients):
     """(N, τ, P_N, P_T) of the module docstring at the boundary, as UFL expressions."""
     n = c.normal
     N = -n
     tangent = ufl.as_vector((-N[1], N[0]))
     stress = in_plane(deviatoric_stress) + p * ufl.Identity(2)
-    gamma = c.penalty * c.young_modulus / ufl.CellDiameter(msh)
+    gamma = c.penalty * c.young_modulus / nitsche_size(msh)
     gap = c.gap + ufl.dot(n, du)
     slip = ufl.dot(tangent, du - c.tool_increment)
     normal_trial = ufl.dot(N, stress * N) + gamma * gap
