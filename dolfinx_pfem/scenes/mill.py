@@ -258,8 +258,8 @@ class IntervalMean:
     """Time means of per-step values over the output interval (``add`` each step, ``means`` at an output time,
     which starts the next interval).  The torques carry the cascade's impacts and the lifters' passage at
     frequencies far above the output rate: sampled once per output they alias into the spectrum (at 65 %
-    of critical speed the 0.01 s samples put a peak at 14 per revolution); the interval mean is their exact
-    average (the energy-balance torque's kinetic-energy term telescopes to ΔK over the interval)."""
+    of critical speed 0.01 s samples showed a peak at 14 per revolution as strong as the lifters' 8); the
+    interval mean is their exact average (the energy torque's kinetic-energy term telescopes to ΔK)."""
 
     def __init__(self):
         self._sums: dict[str, float] = {}
