@@ -52,7 +52,8 @@ class ContactState:
         tools: a `tools.ToolSet` (closest tool, signed distance, normal, surface velocity, friction per tool).
         penalty: Nitsche γ0 (dimensionless; γ = γ0 E/h).
         young_modulus: E of the material, Pa (UFL expression, e.g. from the cellwise bulk modulus).
-        recovery_speed: largest speed, m/s, at which a node that has penetrated a tool is pushed back out (None:
+        recovery_speed: largest speed, m/s, at which a node that has penetrated a tool is pushed back out, or
+            (Impl-Ex) an active node slightly off the tool is pulled back onto it (None:
             the whole penetration in one step). The Impl-Ex status lags one step, so a moving tool (a lifter)
             penetrates nodes that were free; removing that in one step gives them a velocity penetration/Δt, which
             grows as Δt shrinks and makes the adaptive Δt collapse. Of the penetration at the start of the step,
@@ -78,11 +79,13 @@ class ContactState:
         self.friction_factor = np.ones(n)               # β_T = min(1, μλ/|P_T|) of the last step
         self.pressure = np.zeros(n)                     # contact pressure λ ≥ 0 at the nodes, Pa
         self.closest = np.zeros(n, dtype=np.int64)
+        self.frozen = False                             # Impl-Ex: the status is frozen over the step
         self._forms = None
 
     # ---------------------------------------------------------------- wiring
     def build_forms(self, weight, du, p, deviatoric_stress, frozen: bool):
         """Compile the projection and nodal-force forms for the step's unknowns (called once by the step)."""
+        self.frozen = frozen
         q = ufl.TestFunction(self.Q)
         v = ufl.TestFunction(self.V)
         ds = nodal_ds(self.msh)
@@ -109,20 +112,29 @@ class ContactState:
         distance = np.minimum(distance, FAR)          # absent tools (an open gate) are at +inf
         c = self.coefficients
         self.closest = index
-        gap = distance
-        if self.recovery_speed is not None:
-            penetration = np.clip(-self.tools.distance(x, time_end - dt), 0.0, None)
-            gap = distance + penetration - np.minimum(penetration, self.recovery_speed * dt)
-        c.gap.x.array[self.q_dof] = gap
-        c.friction.x.array[self.q_dof] = self.tools.friction[index]
-        for component in range(2):
-            c.normal.x.array[2 * self.v_dof + component] = normal[:, component]
-            c.tool_increment.x.array[2 * self.v_dof + component] = dt * tool_velocity[:, component]
         predicted_gap = distance + dt * np.einsum("ij,ij->i", normal, velocity)
         # A node pressed last step stays in contact unless it is now clearly away from every tool (a gate that
         # opened, a change of the closest tool): its frozen status would otherwise pull it across the gap.
         released = predicted_gap > RELEASE_GAP * self._node_size()
         active = (self.status_active & ~released) | (predicted_gap <= 0.0)
+        gap = distance
+        if self.recovery_speed is not None:
+            now = np.minimum(self.tools.distance(x, time_end - dt), FAR)     # signed distance at t_n
+            reach = self.recovery_speed * dt
+            penetration = np.clip(-now, 0.0, None)
+            gap = gap + penetration - np.minimum(penetration, reach)
+            if self.frozen:
+                # The frozen status holds an active node to the tool for the whole step: a separation it already
+                # has (below the release gap) would be shut within the step at separation/Δt, a speed that grows
+                # without bound as an adaptive Δt shrinks (the mill stopped on such bursts).  It closes at the
+                # recovery speed too.
+                separation = np.where(active, np.clip(now, 0.0, None), 0.0)
+                gap = gap - separation + np.minimum(separation, reach)
+        c.gap.x.array[self.q_dof] = gap
+        c.friction.x.array[self.q_dof] = self.tools.friction[index]
+        for component in range(2):
+            c.normal.x.array[2 * self.v_dof + component] = normal[:, component]
+            c.tool_increment.x.array[2 * self.v_dof + component] = dt * tool_velocity[:, component]
         c.active.x.array[self.q_dof] = active
         c.friction_factor.x.array[self.q_dof] = self.friction_factor
 
