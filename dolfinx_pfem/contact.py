@@ -126,8 +126,8 @@ class ContactState:
             if self.frozen:
                 # The frozen status holds an active node to the tool for the whole step: a separation it already
                 # has (below the release gap) would be shut within the step at separation/Δt, a speed that grows
-                # without bound as an adaptive Δt shrinks (the mill stopped on such bursts).  It closes at the
-                # recovery speed too.
+                # without bound as an adaptive Δt shrinks (bursts of 8-20 m/s at a lifter came before the 95 % mill
+                # stopped).  It closes at the recovery speed too.
                 separation = np.where(active, np.clip(now, 0.0, None), 0.0)
                 gap = gap - separation + np.minimum(separation, reach)
         c.gap.x.array[self.q_dof] = gap
