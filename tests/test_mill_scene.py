@@ -100,6 +100,12 @@ def test_interval_mean_is_the_time_average_of_the_steps():
     assert means["torque_tractions_nm"] == pytest.approx(3.25) and means["drum_power_w"] == pytest.approx(2.0)
     interval.add({"torque_tractions_nm": -1.0, "drum_power_w": 0.0}, 5e-4)
     assert interval.means() == {"torque_tractions_nm": pytest.approx(-1.0), "drum_power_w": 0.0}
+    # The energy-balance torque is the interval's work per radian: 3 J over 0.5 rad, not the mean of P/ω (which
+    # the first step, at ω = 0.01 rad/s, would take to 50 N·m).
+    interval.add({"energy_balance_power_w": 1.0, "drum_speed_rad_s": 0.01}, 0.5)
+    interval.add({"energy_balance_power_w": 5.0, "drum_speed_rad_s": 0.99}, 0.5)
+    assert mill.energy_torque(interval.means()) == {"torque_energy_nm": pytest.approx(6.0)}
+    assert math.isnan(mill.energy_torque({"energy_balance_power_w": 1.0, "drum_speed_rad_s": 0.0})["torque_energy_nm"])
 
 
 @pytest.mark.serial

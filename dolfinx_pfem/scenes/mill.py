@@ -162,7 +162,7 @@ def run(case: Case, outdir: Path) -> dict:
 
     def record(t, dt):
         step = domain.step
-        row = interval.means()
+        row = energy_torque(interval.means())
         row.update(charge_state(step, t, mass, depth, case.gravity, system))
         row.update({"time_s": t, "dt_s": dt, "nodes": step.node_count(), "drum_angle_rad": drum.angle(t),
                     "drum_speed_rad_s": drum.angular_velocity(t),
@@ -277,9 +277,10 @@ class IntervalMean:
 
 
 def drum_torques(step, drum, t: float, depth: float) -> dict:
-    """The driving torque of the drum over the step just taken, by tractions and by energy balance (N·m, full
-    depth, counter-clockwise positive), and the energy budget's powers (W), from the step's stored reactions
-    and powers (collective).
+    """The driving torque of the drum over the step just taken by tractions (N·m, full depth, counter-clockwise
+    positive), the drum's power into the charge by energy balance and the energy budget's powers (W), and the
+    drum's speed (rad/s), from the step's stored reactions and powers (collective).  `energy_torque` turns their
+    interval means into the energy-balance torque.
 
     With free rods (`rods.RodSystem`) the energy balance needs no change: the rods' share of the tools' power is
     the material's work on them, which is not the drum's."""
@@ -290,11 +291,20 @@ def drum_torques(step, drum, t: float, depth: float) -> dict:
                  if key.startswith("tool_power:") and key != f"tool_power:{drum.name}")
     drum_power = (powers["kinetic_energy_rate"] + powers["internal"] - powers["gravity"] - powers["slip_power"]
                   - others) * depth
-    omega = drum.angular_velocity(t)
     return {"torque_tractions_nm": -loads[0]["torque_nm"] * depth,
-            "torque_energy_nm": drum_power / omega if omega > 0.0 else float("nan"),
+            "energy_balance_power_w": drum_power, "drum_speed_rad_s": drum.angular_velocity(t),
             "internal_power_w": powers["internal"] * depth, "gravity_power_w": powers["gravity"] * depth,
             "slip_power_w": powers["slip_power"] * depth, "drum_power_w": powers[f"tool_power:{drum.name}"] * depth}
+
+
+def energy_torque(means: dict) -> dict:
+    """`means` of `drum_torques` over an interval with the energy-balance torque in place of its power and speed:
+    the drum's work over the interval per radian turned, N·m (the mean of power/ω would blow up at the start of
+    the ramp, where ω → 0)."""
+    out = dict(means)
+    power, omega = out.pop("energy_balance_power_w", float("nan")), out.pop("drum_speed_rad_s", 0.0)
+    out["torque_energy_nm"] = power / omega if omega > 0.0 else float("nan")
+    return out
 
 
 def charge_state(step, t: float, mass: float, depth: float, gravity: float, rods=None) -> dict:
