@@ -199,10 +199,6 @@ class PfemDomain:
         triangles = np.arange(coordinates.shape[0] * 3).reshape(-1, 3)
         return np.abs(shape_metric(coordinates.reshape(-1, 2), triangles))
 
-    def worst_quality(self) -> float:
-        """Smallest shape metric of the current cells (collective)."""
-        return self.comm.allreduce(float(self.cell_shapes().min(initial=1.0)), op=MPI.MIN)
-
     def due(self) -> bool:
         """Remesh now? Every `settings.every` steps, or when a cell's shape falls below `min_quality` and below
         QUALITY_DEGRADATION of its own shape after the last remesh (collective). A remesh cannot always lift a
