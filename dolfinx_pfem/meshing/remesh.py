@@ -840,19 +840,20 @@ def _pinches(tris, n):
     return np.bincount(_boundary_edges(tris, n).reshape(-1), minlength=n) > 2
 
 
-def _without_new_pinches(S, kept, merged, n, rounds: int = 6):
-    """`merged` without the triangles that would touch a vertex where kept ∪ merged meets at a point only and kept
-    alone did not (a merge bridging two portions at a single vertex)."""
+def _without_new_pinches(S, kept, change, n, drop: bool = False, rounds: int = 6):
+    """`change` (triangles to add to `kept`, or with `drop` to take from it) without those that would touch a
+    vertex where the result meets at a point only and kept alone did not (two portions joined, or left, at a
+    single vertex)."""
     before = _pinches(S[kept], n)
     for _ in range(rounds):
-        if not merged.any():
+        if not change.any():
             break
-        new = _pinches(S[kept | merged], n) & ~before
-        touching = merged & new[S].any(axis=1)
+        new = _pinches(S[kept & ~change if drop else kept | change], n) & ~before
+        touching = change & new[S].any(axis=1)
         if not touching.any():
             break
-        merged = merged & ~touching
-    return merged
+        change = change & ~touching
+    return change
 
 
 #: Largest inward move of a free-surface node by :func:`_compact_free_surface`, in local sizes ``h``.
@@ -957,16 +958,7 @@ def _torn_slivers(Y, S, kept, Bx):
         return torn
     idx = np.nonzero(candidate)[0]
     torn[idx[np.abs(_shape_of(Y[S[idx]])) < TEAR_SHAPE]] = True
-    before = _pinches(S[kept], Y.shape[0])
-    for _ in range(6):
-        if not torn.any():
-            break
-        new = _pinches(S[kept & ~torn], Y.shape[0]) & ~before
-        touching = torn & new[S].any(axis=1)
-        if not touching.any():
-            break
-        torn &= ~touching
-    return torn
+    return _without_new_pinches(S, kept, torn, Y.shape[0], drop=True)
 
 
 def _shape_of(coords):
