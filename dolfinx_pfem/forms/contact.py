@@ -74,13 +74,13 @@ def in_plane(t):
 
 
 def nitsche_size(msh):
-    """The h of γ = γ0 E / h at a boundary facet F of a cell K, m: the cell's diameter, or twice its height over F,
-    2·2|K|/|F|, when that is smaller — only for cells flatter over F than half their diameter (a right isosceles
-    or an equilateral cell keeps its diameter).  The stress term's inverse estimate grows like 1/height: with
-    the diameter, nodes of slivers lying along the drum burst to 16 m/s and the mill at 65 % of critical speed
-    stopped at 2.15 s."""
+    """The h of γ = γ0 E / h at a boundary facet F of a cell K, m: the cell's diameter, or, if smaller, its
+    height over F scaled to equal the diameter on an equilateral cell, (2/√3)·2|K|/|F|.  The stress term's
+    inverse estimate grows like 1/height: with the diameter, nodes of slivers lying along the drum burst to
+    16 m/s and the mill at 65 % of critical speed stopped at 2.15 s; with this h it ran to the end.  (Twice the
+    height, which leaves right isosceles cells their diameter, let the 95 % mill stop at 2.47 s.)"""
     height = 2.0 * ufl.CellVolume(msh) / ufl.FacetArea(msh)
-    return ufl.min_value(ufl.CellDiameter(msh), 2.0 * height)
+    return ufl.min_value(ufl.CellDiameter(msh), (2.0 / 3.0 ** 0.5) * height)
 
 
 def nitsche_quantities(msh, du, p, deviatoric_stress, c: ContactCoefficients):
