@@ -47,6 +47,9 @@ def test_tiny_silo_confinement(shared_tmp, scheme):
     assert 0.6 < confinement["lateral_pressure_ratio"] < 0.9                          # measured 0.83-0.84
     assert confinement["wall_pressure_rms_dev_rel"] < 0.15                            # Janssen, measured 6 %
     assert abs(confinement["volume_change_rel"]) < 1e-3
+    # No node deeper than 1 % of the 5 cm outlet cells in a tool at any output time (measured 5e-5 m Impl-Ex,
+    # 1.4e-4 m implicit).
+    assert 0.0 < summary["max_penetration_m"] < 5e-4
     assert summary["discharged_volume_m3"] == 0.0
     assert summary["not_modelled"] == [], "the run stops at the outlet opening time: nothing left out"
     written = json.loads((shared_tmp / "summary.json").read_text())
@@ -91,6 +94,7 @@ def test_tiny_silo_discharges_through_the_outlet(shared_tmp):
     assert balance == pytest.approx(ledger["initial_m3"], rel=1e-12)
     assert abs(summary["volume_change_rel"]) < 0.01
     assert summary["confinement"]["time_s"] == pytest.approx(0.3)
+    assert summary["max_penetration_m"] < 4e-4, "1 % of the 4 cm outlet cells (measured 4e-5 m)"
 
 
 @pytest.mark.serial

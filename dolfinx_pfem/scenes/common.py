@@ -1,8 +1,10 @@
-"""What every scene builds the same way from its case: the material model and the step on a new mesh."""
+"""What every scene builds or measures the same way: the material model, the step on a new mesh, the penetration."""
 
 from __future__ import annotations
 
 from typing import Callable
+
+from mpi4py import MPI
 
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.config import Case
@@ -32,3 +34,10 @@ def step_builder(case: Case, supports: list[DirichletCondition], tools, rods=Non
                          contact_recovery_speed=case.contact.recovery_speed, rods=rods)
 
     return build
+
+
+def deepest_penetration(step: MixedStep, tools, t: float) -> float:
+    """Deepest penetration of a mesh node into any tool at time `t`, m (0 if none; collective)."""
+    owned = step.msh.geometry.index_map().size_local
+    distance = tools.distance(step.msh.geometry.x[:owned, :2], t)
+    return step.comm.allreduce(float(max(0.0, -distance.min(initial=0.0))), op=MPI.MAX)

@@ -50,7 +50,7 @@ from dolfinx_pfem.particle_state import gather_state
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
 from dolfinx_pfem.progress import Progress
 from dolfinx_pfem.scenes import mill_report
-from dolfinx_pfem.scenes.common import step_builder
+from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
 from dolfinx_pfem.solver import TimeControl, advance, step_towards
 from dolfinx_pfem.rods import RodSystem
 from dolfinx_pfem.tools import Disk, ToolSet, critical_speed, mill_tools
@@ -167,7 +167,7 @@ def run(case: Case, outdir: Path) -> dict:
         row.update({"time_s": t, "dt_s": dt, "nodes": step.node_count(), "drum_angle_rad": drum.angle(t),
                     "drum_speed_rad_s": drum.angular_velocity(t),
                     "repose_angle_deg": repose_angle(domain, tools, t, case.mesh.size),
-                    "max_velocity_m_s": step.max_speed(), "max_penetration_m": penetration(step, tools, t),
+                    "max_velocity_m_s": step.max_speed(), "max_penetration_m": deepest_penetration(step, tools, t),
                     "volume_m3": step.volume() * depth, "remeshes": len(domain.reports),
                     "rods_kinetic_energy_j": system.kinetic_energy() * depth if system else 0.0,
                     "rods_wall_penetration_rel": system.wall_penetration_rel if system else 0.0})
@@ -314,13 +314,6 @@ def charge_state(step, t: float, mass: float, depth: float, gravity: float, rods
     return {"torque_lever_arm_nm": mass * gravity * centroid[0] + (rods.moment_of_weight(t) * depth if rods else 0.0),
             "kinetic_energy_j": step.kinetic_energy() * depth,
             "centroid_x_m": float(centroid[0]), "centroid_y_m": float(centroid[1])}
-
-
-def penetration(step, tools, t: float) -> float:
-    """Deepest penetration of a node into the drum or a lifter, m (0 if none; collective)."""
-    owned = step.msh.geometry.index_map().size_local
-    distance = tools.distance(step.msh.geometry.x[:owned, :2], t)
-    return step.comm.allreduce(float(max(0.0, -distance.min(initial=0.0))), op=MPI.MAX)
 
 
 def repose_angle(domain: PfemDomain, tools, t: float, size: float) -> float:

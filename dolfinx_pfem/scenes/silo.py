@@ -36,13 +36,13 @@ from dolfinx_pfem.meshing.remesh import Box, SizeField
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
 from dolfinx_pfem.progress import Progress
 from dolfinx_pfem.scenes import silo_report
-from dolfinx_pfem.scenes.common import step_builder
+from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
 from dolfinx_pfem.solver import DirichletCondition, MixedStep, TimeControl, advance
 from dolfinx_pfem.tools import silo_tools
 
 TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "kinetic_energy_j", "max_velocity_m_s", "gravity_m_s2",
                       "bottom_force_n", "weight_n", "wall_friction_force_n", "discharged_volume_m3",
-                      "flow_rate_m3_s", "volume_m3", "remeshes"]
+                      "flow_rate_m3_s", "volume_m3", "remeshes", "max_penetration_m"]
 WALL_PRESSURE_COLUMNS = ["time_s", "height_m", "wall_pressure_pa", "material_pressure_pa"]
 MARKER_COLUMNS = ["time_s", "discharged_volume_m3", "level", "index", "x_m", "y_m"]
 MARKERS_PER_LEVEL = 41
@@ -102,7 +102,8 @@ def run(case: Case, outdir: Path) -> dict:
                "bottom_force_n": -float(loads["floor"]["force_n"][1] + loads["gate"]["force_n"][1]),
                "weight_n": mcfg.density * gravity * step.volume(),
                "wall_friction_force_n": -float(loads["wall"]["force_n"][1]), "discharged_volume_m3": discharged,
-               "flow_rate_m3_s": rate, "volume_m3": step.volume(), "remeshes": len(domain.reports)}
+               "flow_rate_m3_s": rate, "volume_m3": step.volume(), "remeshes": len(domain.reports),
+               "max_penetration_m": deepest_penetration(step, tools, t)}
         series.write(row)
         history.append(row)
         profile = wall_pressure_profile(step, radius, axisymmetric)
@@ -210,6 +211,7 @@ def discharge_summary(case: Case, domain: PfemDomain, history: list[dict]) -> di
         "mass_flow_rate_kg_s": rate * case.material.density,
         "beverloo_band_m3_s": [low, high],
         "max_velocity_m_s": max((row["max_velocity_m_s"] for row in after), default=0.0),
+        "max_penetration_m": max((row["max_penetration_m"] for row in history), default=0.0),
         "volume_change_rel": ledger.material_change(volume) / ledger.initial,
         "volume_ledger": ledger.as_dict(volume),
     }
