@@ -251,6 +251,9 @@ class MillConfig:
     ramp_time: float = param(2.0, unit="s", ge=0, doc="time to ramp the speed up from rest")
     revolutions: float = param(2.0, unit="1", gt=0, doc="revolutions to simulate at full speed")
     wall_friction: float = param(0.3, unit="1", ge=0, doc="Coulomb friction coefficient μ at drum and lifters")
+    step_angle: float | None = param(None, kind="float", unit="rad", gt=0,
+                                     doc="largest drum rotation per time step at the target speed: Δt ≤ "
+                                         "step_angle/ω as well as [time] max_dt (absent: max_dt alone)")
     rods: tuple = param(kind="rods", factory=tuple,
                         doc="rod charge: array of tables {diameter (m) > 0, count ≥ 1, density (kg/m³) > 0}")
 

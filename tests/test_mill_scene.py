@@ -126,6 +126,7 @@ def test_step_towards_never_leaves_a_sliver():
     (["solver.scheme=implicit", "mill.rods=[{diameter = 0.015, count = 2, density = 7850.0}]"],
      ["[solver] scheme", "Impl-Ex"]),
     (["mill.rods=[{diameter = 0.04, count = 12, density = 7850.0}]"], ["[mill] rods", "do not fit"]),
+    (["mill.step_angle=1e-9"], ["[mill] step_angle = 1e-09", "min_dt"]),
 ])
 def test_mill_refuses_what_it_cannot_model(override, words):
     case = load_case("mill", override)
@@ -135,8 +136,22 @@ def test_mill_refuses_what_it_cannot_model(override, words):
         assert word in str(error.value)
 
 
+@pytest.mark.serial
+def test_step_angle_bounds_the_step_by_the_drum_rotation():
+    """Δt ≤ step_angle/ω at the target speed and ≤ [time] max_dt, whichever is smaller."""
+    for fraction, angle, expected in ((0.95, 3e-3, None), (0.35, 3e-3, 1e-3), (0.95, 1.0, 1e-3)):
+        case = load_case("mill", [f"mill.speed_fraction={fraction}", "time.max_dt=1e-3",
+                                  f"mill.step_angle={angle}"])
+        plan = mill.schedule(case)
+        if expected is None:
+            expected = angle / (fraction * math.sqrt(case.gravity / (0.5 * case.mill.diameter)))
+            assert expected < 1e-3
+        assert mill.largest_step(case, plan) == pytest.approx(expected, rel=1e-12)
+
+
+# Δt up to 1 ms (a step angle of 1 rad never binds): the numbers below were measured so.
 TINY = ["mesh.size=0.008", "mesh.fine_size=0.008", "mill.ramp_time=0.2", "mill.revolutions=0.3",
-        "mill.speed_fraction=0.35", "output.every=0.01", "time.max_dt=1e-3"]
+        "mill.speed_fraction=0.35", "output.every=0.01", "time.max_dt=1e-3", "mill.step_angle=1.0"]
 
 
 @pytest.mark.mpi

@@ -75,6 +75,9 @@ FIELDS_EVERY = 10
 def validate(case: Case) -> None:
     if case.model != "plane_strain":
         raise ConfigError(f"[case] model = {case.model!r}: the mill is modelled in plane strain only")
+    if largest_step(case, schedule(case)) < case.time.min_dt:
+        raise ConfigError(f"[mill] step_angle = {case.mill.step_angle} rad: at the target speed it allows a step "
+                          f"below [time] min_dt = {case.time.min_dt} s")
     if case.mill.rods:
         if case.solver.scheme != "implex":
             raise ConfigError(f"[solver] scheme = {case.solver.scheme!r}: the free rods are solved with the "
@@ -112,6 +115,15 @@ def schedule(case: Case) -> dict:
             "ramp_end_s": mill.ramp_time, "measured_from_s": max(mill.ramp_time, end - period), "end_s": end}
 
 
+def largest_step(case: Case, plan: dict) -> float:
+    """The run's largest Δt, s: `[time] max_dt`, and at most `[mill] step_angle` of drum rotation at the target
+    speed. Impl-Ex lags the plastic and contact states by a step, and at 95 % of critical speed Δt = 1 ms (7.9e-3
+    rad) gave a torque with no lifter period, 6 % below the 0.25 ms run's (benchmarks/mill_dt.py)."""
+    if case.mill.step_angle is None:
+        return case.time.max_dt
+    return min(case.time.max_dt, case.mill.step_angle / plan["omega_rad_s"])
+
+
 def run(case: Case, outdir: Path) -> dict:
     """Turn the drum from rest through the ramp and the full-speed revolutions; returns the summary."""
     validate(case)
@@ -141,7 +153,7 @@ def run(case: Case, outdir: Path) -> dict:
                      + depth * sum((rod.mass * rod.centre(0.0) for rod in rods), np.zeros(2))) / (mass + rods_mass)
 
     end = plan["end_s"]
-    control = TimeControl(dt=case.time.dt, min_dt=case.time.min_dt, max_dt=case.time.max_dt,
+    control = TimeControl(dt=case.time.dt, min_dt=case.time.min_dt, max_dt=largest_step(case, plan),
                           adaptive=case.time.adaptive, travel_limit=case.time.travel_limit)
     fields = FieldWriter(comm, outdir) if case.output.fields else None
     series = TableWriter(comm, outdir / "timeseries.csv", TIMESERIES_COLUMNS)
@@ -212,6 +224,7 @@ def run(case: Case, outdir: Path) -> dict:
     volume = step.volume()
     summary = {"scene": "mill", "model": case.model, "time_s": t, "steps": steps, "nodes": step.node_count(),
                "remeshes": len(domain.reports), **plan, "speed_fraction": mill.speed_fraction,
+               "max_dt_s": control.max_dt,
                "charge_mass_kg": mass, "rest_level_m": level, "rest_centroid_distance_m": float(np.hypot(*rest_centroid)),
                "volume_change_rel": domain.ledger.material_change(volume) / domain.ledger.initial,
                "volume_drift_rel": volume / domain.ledger.initial - 1.0,
