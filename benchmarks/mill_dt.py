@@ -26,7 +26,7 @@ from pathlib import Path
 RESULTS = Path(__file__).resolve().parent / "results"
 FIELDS = ("steps", "wall_time_s", "mean_torque_nm", "torque_energy_nm", "torque_lever_arm_nm",
           "energy_vs_tractions_rel", "lever_arm_vs_tractions_rel", "mean_power_w",
-          "torque_period_over_lifter_period", "repose_angle_deg", "volume_drift_rel", "max_penetration_m")
+          "torque_period_over_lifter_period", "lifter_band_period_over_lifter_period", "repose_angle_deg", "volume_drift_rel", "max_penetration_m")
 
 
 def run_row(directory: Path) -> dict:
@@ -50,7 +50,10 @@ def chart(rows: list[dict], path: Path) -> None:
         dt = [1e3 * row["max_dt_s"] for row in mine]
         label = f"{100 * speed:.0f} % of critical"
         axes[0].plot(dt, [row["mean_torque_nm"] for row in mine], "o-", label=label)
-        axes[1].plot(dt, [row["torque_period_over_lifter_period"] for row in mine], "o-", label=label)
+        line, = axes[1].plot(dt, [row["torque_period_over_lifter_period"] for row in mine], "o-",
+                             label=f"{label}: strongest")
+        axes[1].plot(dt, [row["lifter_band_period_over_lifter_period"] for row in mine], "s--", mfc="none",
+                     color=line.get_color(), label=f"{label}: strongest within ±25 % of the lifter period")
         axes[2].plot([row["wall_time_s"] / 60.0 for row in mine], [row["mean_torque_nm"] for row in mine], "o-",
                      label=label)
         for row in mine:
@@ -84,13 +87,14 @@ def main(argv=None) -> int:
     write_record(args.out, rows)
     chart(rows, args.out.with_suffix(".png"))
     print("| speed | max Δt ms | steps | wall min | traction N·m | energy | lever arm | power W | period/lifter "
-          "| repose ° | drift | penetration mm |")
+          "(lifter band) | repose ° | drift | penetration mm |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for row in sorted(rows, key=lambda row: (row["speed_fraction"], -row["max_dt_s"])):
         print(f"| {100 * row['speed_fraction']:.0f} % | {1e3 * row['max_dt_s']:.3g} | {row['steps']:,} "
               f"| {row['wall_time_s'] / 60:.1f} | {row['mean_torque_nm']:.2f} "
               f"| {100 * row['energy_vs_tractions_rel']:+.1f} % | {100 * row['lever_arm_vs_tractions_rel']:+.1f} % "
               f"| {row['mean_power_w']:.1f} | {row['torque_period_over_lifter_period']:.3f} "
+              f"({row['lifter_band_period_over_lifter_period']:.3f}) "
               f"| {row['repose_angle_deg']:.1f} | {100 * row['volume_drift_rel']:+.2f} % "
               f"| {1e3 * row['max_penetration_m']:.1f} |")
     print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
