@@ -117,8 +117,8 @@ def schedule(case: Case) -> dict:
 
 def largest_step(case: Case, plan: dict) -> float:
     """The run's largest Δt, s: `[time] max_dt`, and at most `[mill] step_angle` of drum rotation at the target
-    speed. Impl-Ex lags the plastic and contact states by a step, and at 95 % of critical speed Δt = 1 ms (7.9e-3
-    rad) gave a torque with no lifter period, 6 % below the 0.25 ms run's (benchmarks/mill_dt.py)."""
+    speed. Impl-Ex lags the plastic and contact states by a step: at 95 % of critical speed the torque had the
+    lifter period at 0.25 ms (2e-3 rad) in two runs and at 1 or 0.5 ms in none (benchmarks/mill_dt.py)."""
     if case.mill.step_angle is None:
         return case.time.max_dt
     return min(case.time.max_dt, case.mill.step_angle / plan["omega_rad_s"])
