@@ -8,6 +8,11 @@ Nitsche normal trial was compressive or if the predicted gap d + n·Δt v_n is c
 vector assembly each) and freezes contact (P_N < 0) and the friction factor β_T = min(1, μλ/|P_T|)
 for the next step. `nodal_forces` gives the consistent nodal contact forces f_i = ∫_Γ φ_i t dV_Γ, N (per metre in
 plane strain, full ring in axisymmetry), from which tool forces and torques are sums.
+
+Each node is held by its closest tool (the first constraint layer) and, if the tool set has corner pairs
+(`tools.ToolSet`), by the closest tool's partner as well (a second layer with its own fields and status): at the
+silo's wall-floor corner the closest tool alone left the node free to slide along it, and with little internal
+friction (b1 ≤ 0.1) the corner node sank into the floor until an element inverted.
 """
 
 from __future__ import annotations
@@ -19,7 +24,8 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from dolfinx_pfem.forms.contact import ContactCoefficients, contact_traction, nitsche_quantities, nodal_ds
+from dolfinx_pfem.forms.contact import (ContactCoefficients, contact_residual, contact_traction, nitsche_quantities,
+                                        nodal_ds)
 
 FAR = 1.0e3
 """Distance, m, standing in for "no tool here" (keeps the assembled forms finite)."""
@@ -44,14 +50,36 @@ def _assemble(form) -> np.ndarray:
     return values
 
 
+class ContactLayer:
+    """One constraint per node: the P1 fields of `ContactCoefficients`, the Impl-Ex status and the tool (index per
+    local node, −1 for none) they refer to. `suffix` names the layer's fields ("" for the closest tool)."""
+
+    def __init__(self, Q, V, penalty, young_modulus, suffix: str, nodes: int):
+        self.suffix = suffix
+        self.coefficients = ContactCoefficients(
+            gap=fem.Function(Q, name="gap" + suffix), normal=fem.Function(V, name="tool_normal" + suffix),
+            tool_increment=fem.Function(V, name="tool_increment" + suffix),
+            friction=fem.Function(Q, name="friction" + suffix),
+            active=fem.Function(Q, name="contact_active" + suffix),
+            friction_factor=fem.Function(Q, name="friction_factor" + suffix),
+            penalty=penalty, young_modulus=young_modulus)
+        self.status_active = np.zeros(nodes, dtype=bool)   # last Nitsche normal trial compressive
+        self.friction_factor = np.ones(nodes)               # β_T = min(1, μλ/|P_T|) of the last step
+        self.pressure = np.zeros(nodes)                     # contact pressure λ ≥ 0 at the nodes, Pa
+        self.tool = np.zeros(nodes, dtype=np.int64)
+        self.forms = None
+
+
 class ContactState:
     """Tool data, contact status and tool loads on one mesh.
 
     Args:
         msh: the mesh.
-        tools: a `tools.ToolSet` (closest tool, signed distance, normal, surface velocity, friction per tool).
+        tools: a `tools.ToolSet` (closest tool, signed distance, normal, surface velocity, friction per tool;
+            corner pairs add a second constraint layer, see the module docstring).
         penalty: Nitsche γ0 (dimensionless; γ = γ0 E/h).
         young_modulus: E of the material, Pa (UFL expression, e.g. from the cellwise bulk modulus).
+        axisymmetric: the section is (r, z): the boundary terms carry the weight 2π r̃ (see `surface_radius`).
         recovery_speed: largest speed, m/s, at which a node that has penetrated a tool is pushed back out, or
             (Impl-Ex) an active node slightly off the tool is pulled back onto it (None:
             the whole penetration in one step). The Impl-Ex status lags one step, so a moving tool (a lifter)
@@ -60,7 +88,8 @@ class ContactState:
             only recovery_speed·Δt is asked back; the tool's own advance over the step is always enforced.
     """
 
-    def __init__(self, msh, tools, penalty: float, young_modulus, recovery_speed: float | None = None):
+    def __init__(self, msh, tools, penalty: float, young_modulus, recovery_speed: float | None = None, *,
+                 axisymmetric: bool = False):
         self.msh = msh
         self.tools = tools
         self.recovery_speed = recovery_speed
@@ -68,35 +97,66 @@ class ContactState:
         self.V = fem.VectorFunctionSpace(msh, ("Lagrange", 1))
         self.q_dof = _node_to_dof(self.Q, msh)
         self.v_dof = _node_to_dof(self.V, msh)
-        Q, V = self.Q, self.V
-        self.coefficients = ContactCoefficients(
-            gap=fem.Function(Q, name="gap"), normal=fem.Function(V, name="tool_normal"),
-            tool_increment=fem.Function(V, name="tool_increment"), friction=fem.Function(Q, name="friction"),
-            active=fem.Function(Q, name="contact_active"), friction_factor=fem.Function(Q, name="friction_factor"),
-            penalty=fem.Constant(msh, PETSc.ScalarType(penalty)), young_modulus=young_modulus)
+        self.surface_radius = None
+        self.weight = 1.0                               # dV_Γ / ds: 1 m of depth in plane strain
+        if axisymmetric:
+            self.surface_radius = fem.Function(self.Q, name="contact_radius")
+            self.weight = 2.0 * np.pi * self.surface_radius
+            q = ufl.TestFunction(self.Q)
+            radius = ufl.SpatialCoordinate(msh)[0]
+            self._radius_moment = fem.form(radius * q * ufl.ds(domain=msh, metadata={"quadrature_degree": 2}))
+            self._facet_length = fem.form(q * nodal_ds(msh))
         n = msh.geometry.x.shape[0]
-        self.status_active = np.zeros(n, dtype=bool)   # last Nitsche normal trial compressive
-        self.friction_factor = np.ones(n)               # β_T = min(1, μλ/|P_T|) of the last step
-        self.pressure = np.zeros(n)                     # contact pressure λ ≥ 0 at the nodes, Pa
-        self.closest = np.zeros(n, dtype=np.int64)
+        penalty = fem.Constant(msh, PETSc.ScalarType(penalty))
+        self.layers = [ContactLayer(self.Q, self.V, penalty, young_modulus, "", n)]
+        if tools.has_corners:
+            self.layers.append(ContactLayer(self.Q, self.V, penalty, young_modulus, "_corner", n))
         self.frozen = False                             # Impl-Ex: the status is frozen over the step
-        self._forms = None
+        self._measure = None
+
+    @property
+    def coefficients(self) -> ContactCoefficients:
+        """The closest tool's fields (the rods' coupling acts on these only: rods are in no corner pair)."""
+        return self.layers[0].coefficients
+
+    @property
+    def closest(self) -> np.ndarray:
+        """Index of the closest tool per local node."""
+        return self.layers[0].tool
+
+    @property
+    def pressure(self) -> np.ndarray:
+        """Contact pressure λ ≥ 0 of the closest tool per local node, Pa."""
+        return self.layers[0].pressure
+
+    def tool_pressure(self, name: str) -> np.ndarray:
+        """Contact pressure λ ≥ 0 of the tool `name` per local node (whichever layer holds it; 0 elsewhere), Pa."""
+        k = self.tools.index(name)
+        return sum(np.where(layer.tool == k, layer.pressure, 0.0) for layer in self.layers)
 
     # ---------------------------------------------------------------- wiring
-    def build_forms(self, weight, du, p, deviatoric_stress, frozen: bool):
+    def residual(self, du, p, deviatoric_stress, w, frozen: bool):
+        """The contact terms of the momentum residual, all layers (UFL form)."""
+        return sum(contact_residual(self.weight, self.msh, du, p, deviatoric_stress, w, layer.coefficients, frozen)
+                   for layer in self.layers)
+
+    def build_forms(self, du, p, deviatoric_stress, frozen: bool):
         """Compile the projection and nodal-force forms for the step's unknowns (called once by the step)."""
         self.frozen = frozen
+        weight = self.weight
         q = ufl.TestFunction(self.Q)
         v = ufl.TestFunction(self.V)
         ds = nodal_ds(self.msh)
-        _, _, normal_trial, tangential_trial = nitsche_quantities(self.msh, du, p, deviatoric_stress, self.coefficients)
-        traction = contact_traction(self.msh, du, p, deviatoric_stress, self.coefficients, frozen)
-        self._forms = {
-            "measure": fem.form(weight * q * ds),
-            "normal_trial": fem.form(weight * normal_trial * q * ds),
-            "tangential_trial": fem.form(weight * tangential_trial * q * ds),
-            "force": fem.form(weight * ufl.dot(traction, v) * ds),
-        }
+        self._measure = fem.form(weight * q * ds)
+        for layer in self.layers:
+            c = layer.coefficients
+            _, _, normal_trial, tangential_trial = nitsche_quantities(self.msh, du, p, deviatoric_stress, c)
+            traction = contact_traction(self.msh, du, p, deviatoric_stress, c, frozen)
+            layer.forms = {
+                "normal_trial": fem.form(weight * normal_trial * q * ds),
+                "tangential_trial": fem.form(weight * tangential_trial * q * ds),
+                "force": fem.form(weight * ufl.dot(traction, v) * ds),
+            }
 
     # ---------------------------------------------------------------- before a solve
     def prepare(self, time_end: float, dt: float, velocity: np.ndarray) -> None:
@@ -108,18 +168,32 @@ class ContactState:
             velocity: v_n per local geometry node, (nodes, 2), m/s.
         """
         x = self.msh.geometry.x[:, :2]
+        if self.surface_radius is not None:
+            self._update_surface_radius()
+        size = self._node_size()
         index, distance, normal, tool_velocity = self.tools.closest(x, time_end)
+        now = np.minimum(self.tools.distance(x, time_end - dt), FAR) if self.recovery_speed is not None else None
+        self._prepare_layer(self.layers[0], index, distance, normal, tool_velocity, now, dt, velocity, size)
+        if len(self.layers) > 1:
+            partner, distance, normal, tool_velocity = self.tools.partner(x, index, time_end)
+            if self.recovery_speed is not None:
+                now = np.minimum(self.tools.partner(x, index, time_end - dt)[1], FAR)
+            self._prepare_layer(self.layers[1], partner, distance, normal, tool_velocity, now, dt, velocity, size)
+
+    def _prepare_layer(self, layer: ContactLayer, index, distance, normal, tool_velocity, now, dt, velocity,
+                       size) -> None:
+        """One layer's fields: tool `index` per node (−1: none), its signed distance at t_{n+1} and at t_n (`now`,
+        with a recovery speed), normal and surface velocity."""
         distance = np.minimum(distance, FAR)          # absent tools (an open gate) are at +inf
-        c = self.coefficients
-        self.closest = index
+        c = layer.coefficients
+        layer.tool = index
         predicted_gap = distance + dt * np.einsum("ij,ij->i", normal, velocity)
         # A node pressed last step stays in contact unless it is now clearly away from every tool (a gate that
         # opened, a change of the closest tool): its frozen status would otherwise pull it across the gap.
-        released = predicted_gap > RELEASE_GAP * self._node_size()
-        active = (self.status_active & ~released) | (predicted_gap <= 0.0)
+        released = predicted_gap > RELEASE_GAP * size
+        active = ((layer.status_active & ~released) | (predicted_gap <= 0.0)) & (index >= 0)
         gap = distance
         if self.recovery_speed is not None:
-            now = np.minimum(self.tools.distance(x, time_end - dt), FAR)     # signed distance at t_n
             reach = self.recovery_speed * dt
             penetration = np.clip(-now, 0.0, None)
             gap = gap + penetration - np.minimum(penetration, reach)
@@ -131,12 +205,23 @@ class ContactState:
                 separation = np.where(active, np.clip(now, 0.0, None), 0.0)
                 gap = gap - separation + np.minimum(separation, reach)
         c.gap.x.array[self.q_dof] = gap
-        c.friction.x.array[self.q_dof] = self.tools.friction[index]
+        c.friction.x.array[self.q_dof] = np.where(index >= 0, self.tools.friction[index], 0.0)
         for component in range(2):
             c.normal.x.array[2 * self.v_dof + component] = normal[:, component]
             c.tool_increment.x.array[2 * self.v_dof + component] = dt * tool_velocity[:, component]
         c.active.x.array[self.q_dof] = active
-        c.friction_factor.x.array[self.q_dof] = self.friction_factor
+        c.friction_factor.x.array[self.q_dof] = layer.friction_factor
+
+    def _update_surface_radius(self) -> None:
+        """r̃_i = ∫_Γ φ_i r ds / ∫_Γ φ_i ds at the boundary nodes (r elsewhere), m: with it the nodal rule integrates
+        φ_i 2π r exactly, where 2π r at the node gave an axis node no contact force at all (r = 0) and a frictionless
+        fill sank through the gate there."""
+        length = _assemble(self._facet_length)[self.q_dof]
+        moment = _assemble(self._radius_moment)[self.q_dof]
+        radius = self.msh.geometry.x[:, 0]
+        on_boundary = length > 0.0
+        self.surface_radius.x.array[self.q_dof] = np.where(on_boundary, moment / np.where(on_boundary, length, 1.0),
+                                                           radius)
 
     def _node_size(self) -> np.ndarray:
         """Largest edge of the cells around each local node, m."""
@@ -150,43 +235,50 @@ class ContactState:
     # ---------------------------------------------------------------- after a solve
     def update_status(self) -> None:
         """Freeze contact and stick/slip for the next step from this step's Nitsche trials (before the mesh moves)."""
-        measure = _assemble(self._forms["measure"])[self.q_dof]
+        measure = _assemble(self._measure)[self.q_dof]
         on_boundary = measure > 0.0
         safe = np.where(on_boundary, measure, 1.0)
-        normal_trial = np.where(on_boundary, _assemble(self._forms["normal_trial"])[self.q_dof] / safe, 0.0)
-        tangential_trial = np.where(on_boundary, _assemble(self._forms["tangential_trial"])[self.q_dof] / safe, 0.0)
-        friction = self.coefficients.friction.x.array[self.q_dof]
-        self.status_active = on_boundary & (normal_trial < 0.0)
-        self.pressure = np.where(self.status_active, -normal_trial, 0.0)
-        # Every boundary node gets a factor, also one not pressed at the end of this step: if the predicted gap
-        # brings it into contact next step, a default "stick" (β_T = 1) would pin the body there.
-        limit = friction * self.pressure
-        magnitude = np.abs(tangential_trial)
-        self.friction_factor = np.where(magnitude > limit, limit / np.maximum(magnitude, 1e-300), 1.0)
+        for layer in self.layers:
+            normal_trial = np.where(on_boundary, _assemble(layer.forms["normal_trial"])[self.q_dof] / safe, 0.0)
+            tangential_trial = np.where(on_boundary,
+                                        _assemble(layer.forms["tangential_trial"])[self.q_dof] / safe, 0.0)
+            friction = layer.coefficients.friction.x.array[self.q_dof]
+            layer.status_active = on_boundary & (normal_trial < 0.0) & (layer.tool >= 0)
+            layer.pressure = np.where(layer.status_active, -normal_trial, 0.0)
+            # Every boundary node gets a factor, also one not pressed at the end of this step: if the predicted gap
+            # brings it into contact next step, a default "stick" (β_T = 1) would pin the body there.
+            limit = friction * layer.pressure
+            magnitude = np.abs(tangential_trial)
+            layer.friction_factor = np.where(magnitude > limit, limit / np.maximum(magnitude, 1e-300), 1.0)
 
     def nodal_forces(self) -> np.ndarray:
-        """Consistent nodal contact forces on the material at the current solution, (nodes, 2), N."""
-        values = _assemble(self._forms["force"]).reshape(-1, 2)
-        return values[self.v_dof]
+        """Consistent nodal contact forces on the material at the current solution, per layer: (layers, nodes, 2),
+        N (sum over the first axis for the total on each node)."""
+        return np.stack([_assemble(layer.forms["force"]).reshape(-1, 2)[self.v_dof] for layer in self.layers])
 
     def powers(self, forces: np.ndarray, velocity: np.ndarray, dt: float, owned_nodes: int) -> dict[str, float]:
         """Powers of the contact forces on the material over the last step, W (collective).
 
         Args:
-            forces: `nodal_forces()` (tools on the material), N.
+            forces: `nodal_forces()` (tools on the material, per layer), N.
             velocity: the material's new nodal velocity, (nodes, 2), m/s.
             dt: the step, s (the tools' velocity is their displacement over it / dt).
             owned_nodes: number of owned geometry nodes.
 
         Returns:
             ``contact_power`` Σ f·v, ``slip_power`` Σ f·(v − v_tool) (≤ 0: friction dissipation), ``tool_power``
-            Σ f·v_tool (what the tools put in) and, per tool, ``tool_power:NAME`` (the nodes it is closest to).
+            Σ f·v_tool (what the tools put in) and, per tool, ``tool_power:NAME`` (of the forces it exerts).
         """
-        tool_velocity = self.coefficients.tool_increment.x.array.reshape(-1, 2)[self.v_dof] / dt
-        f, v, w = forces[:owned_nodes], velocity[:owned_nodes], tool_velocity[:owned_nodes]
-        per_node = np.sum(f * w, axis=1)
-        per_tool = np.bincount(self.closest[:owned_nodes], weights=per_node, minlength=len(self.tools.tools))
-        local = np.concatenate([[np.sum(f * v), np.sum(f * (v - w)), per_node.sum()], per_tool])
+        local = np.zeros(3 + len(self.tools.tools))
+        v = velocity[:owned_nodes]
+        for layer, layer_forces in zip(self.layers, forces):
+            f = layer_forces[:owned_nodes]
+            w = layer.coefficients.tool_increment.x.array.reshape(-1, 2)[self.v_dof][:owned_nodes] / dt
+            per_node = np.sum(f * w, axis=1)
+            held = layer.tool[:owned_nodes] >= 0
+            local[:3] += [np.sum(f * v), np.sum(f * (v - w)), per_node.sum()]
+            local[3:] += np.bincount(layer.tool[:owned_nodes][held], weights=per_node[held],
+                                     minlength=len(self.tools.tools))
         total = self.msh.comm.allreduce(local, op=MPI.SUM)
         out = {"contact_power": float(total[0]), "slip_power": float(total[1]), "tool_power": float(total[2])}
         out.update({f"tool_power:{tool.name}": float(value) for tool, value in zip(self.tools.tools, total[3:])})
@@ -196,20 +288,21 @@ class ContactState:
         """Force (N) and torque about each tool's centre (N·m) exerted BY THE MATERIAL ON each tool (collective).
 
         Args:
-            forces: `nodal_forces()` (force of the tools on the material per node).
+            forces: `nodal_forces()` (force of the tools on the material per layer and node).
             owned_nodes: number of owned geometry nodes (the first rows), so shared nodes count once.
             time: t at which the tools' centres are taken, s.
         """
         comm = self.msh.comm
         x = self.msh.geometry.x[:owned_nodes, :2]
-        f = -forces[:owned_nodes]
-        index = self.closest[:owned_nodes]
         loads = []
         for k, tool in enumerate(self.tools.tools):
-            mine = index == k
             centre = np.asarray(tool.reference_point(time), dtype=float)
-            arm = x[mine] - centre
-            local = np.array([f[mine, 0].sum(), f[mine, 1].sum(), (arm[:, 0] * f[mine, 1] - arm[:, 1] * f[mine, 0]).sum()])
+            local = np.zeros(3)
+            for layer, layer_forces in zip(self.layers, forces):
+                mine = layer.tool[:owned_nodes] == k
+                f = -layer_forces[:owned_nodes][mine]
+                arm = x[mine] - centre
+                local += [f[:, 0].sum(), f[:, 1].sum(), (arm[:, 0] * f[:, 1] - arm[:, 1] * f[:, 0]).sum()]
             total = comm.allreduce(local, op=MPI.SUM)
             loads.append({"tool": tool.name, "force_n": total[:2], "torque_nm": float(total[2])})
         return loads
@@ -217,10 +310,15 @@ class ContactState:
     # ---------------------------------------------------------------- remeshing
     def nodal_state(self) -> dict[str, np.ndarray]:
         """Status per local node, to carry over a remesh."""
-        return {"contact_active": self.status_active.astype(float), "friction_factor": self.friction_factor.copy(),
-                "contact_pressure": self.pressure.copy()}
+        state = {}
+        for layer in self.layers:
+            state.update({"contact_active" + layer.suffix: layer.status_active.astype(float),
+                          "friction_factor" + layer.suffix: layer.friction_factor.copy(),
+                          "contact_pressure" + layer.suffix: layer.pressure.copy()})
+        return state
 
     def load_state(self, nodal: dict[str, np.ndarray]) -> None:
-        self.status_active = nodal["contact_active"] > 0.5
-        self.friction_factor = np.clip(nodal["friction_factor"], 0.0, 1.0)
-        self.pressure = nodal["contact_pressure"]
+        for layer in self.layers:
+            layer.status_active = nodal["contact_active" + layer.suffix] > 0.5
+            layer.friction_factor = np.clip(nodal["friction_factor" + layer.suffix], 0.0, 1.0)
+            layer.pressure = nodal["contact_pressure" + layer.suffix]

@@ -189,7 +189,7 @@ class RodCoupling:
         """Load of the material on every rod at the current solution and contact fields: (fx, fy, torque about
         its centre at t) per rod, (3R,) (collective)."""
         step, system = self.step, self.system
-        forces = -step.contact.nodal_forces()[: self.owned]          # on the rods
+        forces = -step.contact.nodal_forces()[0, : self.owned]       # on the rods (the closest-tool layer)
         rod = self.rod_of_tool[step.contact.closest[: self.owned]]
         mine = rod >= 0
         rod, f = rod[mine], forces[mine]

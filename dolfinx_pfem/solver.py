@@ -30,7 +30,6 @@ from dolfinx_pfem.errors import SimulationError
 from dolfinx_pfem.contact import ContactState
 from dolfinx_pfem.rods import RodCoupling
 from dolfinx_pfem.forms import mixed_up
-from dolfinx_pfem.forms.contact import contact_residual
 from dolfinx_pfem.forms.kinematics import Kinematics, tensor_from_vector4
 
 from mpi4py import MPI
@@ -274,11 +273,12 @@ class MixedStep:
                                            if self.kinematics.axisymmetric else self.kinematics)
             shear = c.shear_modulus
             young = 9.0 * self.bulk_modulus * shear / (3.0 * self.bulk_modulus + shear)
-            self.contact = ContactState(msh, tools, contact_penalty, young, contact_recovery_speed)
-            contact_part = contact_residual(weight, msh, increment, pressure, facet_deviatoric, test[0],
-                                            self.contact.coefficients, frozen=scheme == "implex")
+            self.contact = ContactState(msh, tools, contact_penalty, young, contact_recovery_speed,
+                                        axisymmetric=self.kinematics.axisymmetric)
+            contact_part = self.contact.residual(increment, pressure, facet_deviatoric, test[0],
+                                                 frozen=scheme == "implex")
             residual += contact_part
-            self.contact.build_forms(weight, increment, pressure, facet_deviatoric, frozen=scheme == "implex")
+            self.contact.build_forms(increment, pressure, facet_deviatoric, frozen=scheme == "implex")
             if rods is not None:
                 self.rods = RodCoupling(self, rods, contact_part)
         jacobian = ufl.derivative(residual, self.solution, ufl.TrialFunction(self.W))

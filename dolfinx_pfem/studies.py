@@ -12,9 +12,9 @@ Studies (:data:`STUDIES`):
   stagnant fraction per marker level; marker lines side by side at the end of each run.
 - ``silo-outlet``: outlet radius 170, 240, 310 mm (`[silo] outlet_diameter` = 2R) with a discharge; the same,
   plus the flow rate against Beverloo's band over the outlet diameter.
-- ``silo-hydrostatic`` (Fig. 9a): smooth wall (μ = 0), b1 = :data:`HYDROSTATIC_B1` (the paper's b1 = 0 does not
-  run, see there), bulk modulus κ swept, confinement only: the wall pressure against the hydrostatic
-  ρ g (H − z), H the settled fill height.
+- ``silo-hydrostatic`` (Fig. 9a): smooth wall (μ = 0), b1 = :data:`HYDROSTATIC_B1` = 0 (no shear strength: a
+  liquid), bulk modulus κ swept, confinement only: the wall pressure against the hydrostatic ρ g (H − z), H the
+  settled fill height.
 - ``silo-wall-pressure`` (Fig. 9b): b1 = 0.2-1.15 with the case's wall friction (b1 ≤ 0.1 fails with an inverted
   element at μ = 0.6), confinement only: wall pressure profiles against Janssen's law with the measured K.
 - ``mill-speed`` (Fig. 17): the lab mill at 35, 65 and 95 % of the critical speed (`[mill] speed_fraction`):
@@ -46,10 +46,10 @@ from dolfinx_pfem.config import case_to_toml, load_case
 from dolfinx_pfem.errors import ConfigError, SimulationError
 
 #: The wall-pressure profile is compared with the hydrostatic line between these shares of the settled height H.
-#: Below 5 % of H (0.32 m in the paper silo) the wall nodes at the floor corner carry a local artefact of the
-#: frictionless wall-floor corner (the corner node sinks a few mm into the floor; its neighbours read 40-60 % of
-#: ρ g H, measured); 5 % of H is also where `confinement.wall_pressure_bottom_pa` is read. Above 95 % of H lie the
-#: free surface's corner nodes.
+#: Below 5 % of H (0.32 m in the paper silo) lies the wall-floor corner node, held by both tools: it reads about
+#: half of ρ g H as wall pressure (the nodal rule integrates its wall constraint over its floor facet too; the
+#: node above it is exact, measured with b1 = 0); 5 % of H is also where `confinement.wall_pressure_bottom_pa` is
+#: read. Above 95 % of H lie the free surface's corner nodes.
 HYDROSTATIC_BOTTOM_SHARE = 0.05
 HYDROSTATIC_TOP_SHARE = 0.95
 
@@ -71,14 +71,11 @@ class Study:
     settings: Callable[[float], list] | None = None   # the overrides of one value (default: key = value)
 
 
-#: b1 of silo-hydrostatic. The paper's b1 = 0 does not run here: with a frictionless wall and floor, the node at
-#: the wall-floor corner slides into the floor and the step fails with an inverted element (measured on the paper
-#: silo, κ = 60 MPa: b1 = 0 at t = 0.03 s, 0.01 at 0.08 s; κ = 6 and 600 MPa: b1 = 0.05 and 0.1 fail too), or, at
-#: b1 = 0.2-0.3, runs on with spurious corner speeds of 10-80 m/s. b1 = 0.5 runs for κ = 6, 60 and 600 MPa (at
-#: 60 and 600 MPa at rest by 0.5 s, the corner node creeping at ~2 m/s; at 6 MPa the fill still rings at 0.5 s).
-#: At b1 = 0.5 the fill behind a smooth wall stays elastic where it can, with K = K0 = ν/(1 − ν) → 1 as κ grows
-#: (ν → 1/2): the hydrostatic limit is approached through κ, not through b1.
-HYDROSTATIC_B1 = 0.5
+#: b1 of silo-hydrostatic: the paper's b1 ≈ 0, here exactly 0 (with b2 = 0 the fill is a liquid, K = 1). It runs
+#: since the node on the axis is held by the gate (axisymmetric contact weight, `contact.ContactState`) and the
+#: wall-floor corner node by both tools (`tools.ToolSet` corners); before, that node sank into the floor and an
+#: element inverted for any b1 ≤ 0.1 (so the study used b1 = 0.5, an elastic fill with K = ν/(1 − ν)).
+HYDROSTATIC_B1 = 0.0
 
 
 #: The paper's rod charge of the lab mill (Sect. 3.4.1): 10 rods of 15 mm and 5 of 10 mm, steel.

@@ -837,15 +837,29 @@ class ToolSet:
 
     The free region of the set is the intersection of the tools' free regions, and ``min_i d_i`` is its exact
     signed distance outside all solids. Ties go to the lower index. Iterable, indexable, ``len``.
+
+    ``corners``: pairs of tool names that meet at a corner of the free region (the silo's wall and floor). A node
+    whose closest tool is one of a pair is held by the other too (:meth:`partner`): at the corner the closest
+    tool alone leaves one direction free, and a frictionless fill pours through it.
     """
 
-    def __init__(self, tools: Sequence[Tool]):
+    def __init__(self, tools: Sequence[Tool], corners: Sequence[tuple[str, str]] = ()):
         self.tools = list(tools)
         if not self.tools:
             raise ValueError("a ToolSet needs at least one tool")
         names = [tl.name for tl in self.tools]
         if len(set(names)) != len(names):
             raise ValueError(f"tool names must be unique, got {names}")
+        self._partner = np.full(len(self.tools), -1, dtype=np.int64)
+        for pair in corners:
+            first, second = (self.index(name) for name in pair)
+            if first == second or self._partner[first] >= 0 or self._partner[second] >= 0:
+                raise ValueError(f"corner pairs must join two different tools, each in one pair at most: {corners}")
+            self._partner[first], self._partner[second] = second, first
+
+    @property
+    def has_corners(self) -> bool:
+        return bool(np.any(self._partner >= 0))
 
     def __len__(self):
         return len(self.tools)
@@ -893,6 +907,19 @@ class ToolSet:
         v = np.stack([e[2] for e in evals])[idx, rows]
         return idx, np.minimum(d, max_distance), n, v
 
+    def partner(self, points, tool_index, t: float = 0.0):
+        """The corner partner of each point's tool ``tool_index`` (N,): ``(partner index (N,) int, −1 where the tool
+        has none; distance (N,), +inf there; normal (N, 2); velocity (N, 2))``."""
+        x = _points(points)
+        other = self._partner[np.asarray(tool_index)]
+        distance = np.full(x.shape[0], np.inf)
+        normal = np.zeros((x.shape[0], 2))
+        velocity = np.zeros((x.shape[0], 2))
+        for k in np.unique(other[other >= 0]):
+            mine = other == k
+            distance[mine], normal[mine], velocity[mine] = self.tools[k].evaluate(x[mine], t)
+        return other, distance, normal, velocity
+
     def distance(self, points, t: float = 0.0) -> np.ndarray:
         return self.distances(points, t).min(axis=0)
 
@@ -939,10 +966,12 @@ def silo_tools(diameter: float, outlet_diameter: float, outlet_edge_radius: floa
                thickness: float | None = None) -> ToolSet:
     """The silo's tools ``[wall, floor, gate]`` (names ``"wall"``, ``"floor"``, ``"gate"``), all with
     ``wall_friction``; axisymmetric (r, z) section or, ``mirrored=True``, a full plane-strain section with walls at
-    ``x = ±R`` (the floor and gate are symmetric about x = 0 either way)."""
+    ``x = ±R`` (the floor and gate are symmetric about x = 0 either way). The wall and the floor are a corner pair
+    (:class:`ToolSet`)."""
     bottom = SiloBottom(0.5 * outlet_diameter, outlet_edge_radius, outlet_open_time, thickness=thickness,
                         friction=wall_friction)
-    return ToolSet([CylinderWall(0.5 * diameter, mirrored=mirrored, friction=wall_friction), *bottom.parts])
+    return ToolSet([CylinderWall(0.5 * diameter, mirrored=mirrored, friction=wall_friction), *bottom.parts],
+                   corners=[("wall", "floor")])
 
 
 def mill_tools(diameter: float, lifters: int, lifter_diameter: float, speed: float, ramp_time: float = 0.0,

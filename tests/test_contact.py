@@ -221,3 +221,33 @@ def test_charge_turning_with_a_drum_needs_the_lever_arm_torque():
     assert traction_torque == pytest.approx(lever_arm_torque, rel=0.02)
     assert energy_torque == pytest.approx(lever_arm_torque, rel=0.02)
     assert -min(float((radius - np.hypot(*step.msh.geometry.x[:, :2].T)).min()), 0.0) < 0.01 * size
+
+
+def test_axisymmetric_contact_weights_integrate_the_ring_exactly():
+    """On an axisymmetric rectangle resting on a floor tool, the nodal rule with the weight 2π r̃ gives every
+    boundary node ∫_Γ φ_i 2π r ds exactly (for P1 φ_i; r̃ = ∫φ_i r / ∫φ_i), so the node on the axis gets a
+    positive weight (2π r at the node gave it none), and the weights sum to the floor's area π a² (+ the side's)."""
+    import ufl
+    from dolfinx import fem
+    from dolfinx_pfem.contact import _assemble
+    from dolfinx_pfem.forms.contact import nodal_ds
+
+    radius, height = 0.3, 0.2
+    bundle = to_dolfinx_mesh(MPI.COMM_WORLD, initial.rectangle(radius, height, 0.05, comm=MPI.COMM_WORLD))
+    step = MixedStep(bundle.mesh, bundle.facet_tags, "axisymmetric", elastic(), DENSITY, GRAVITY,
+                     [DirichletCondition(initial.AXIS, 0)], tools=ToolSet([Plane((0.0, 0.0), (0.0, 1.0))]))
+    contact = step.contact
+    contact.prepare(1e-3, 1e-3, np.zeros((step.msh.geometry.x.shape[0], 2)))
+    q = ufl.TestFunction(contact.Q)
+    r = ufl.SpatialCoordinate(step.msh)[0]
+    nodal = _assemble(fem.form(contact.weight * q * nodal_ds(step.msh)))
+    exact = _assemble(fem.form(2.0 * np.pi * r * q * ufl.ds(domain=step.msh, metadata={"quadrature_degree": 2})))
+    np.testing.assert_allclose(nodal, exact, rtol=1e-12, atol=1e-14)
+    x = step.msh.geometry.x
+    owned = step.msh.geometry.index_map().size_local
+    on_axis_floor = (np.abs(x[:owned, 0]) < 1e-12) & (np.abs(x[:owned, 1]) < 1e-12)
+    assert np.all(nodal[contact.q_dof[:owned][on_axis_floor]] > 0.0)
+    dofs_owned = contact.Q.dofmap.index_map.size_local
+    total = step.comm.allreduce(nodal[:dofs_owned].sum(), op=MPI.SUM)
+    # Boundary: floor and top discs (π a² each) and the side 2π a H; the axis has r = 0.
+    assert total == pytest.approx(2.0 * np.pi * radius ** 2 + 2.0 * np.pi * radius * height, rel=1e-12)

@@ -56,6 +56,22 @@ def test_tiny_silo_confinement(shared_tmp, scheme):
     assert written["steps"] == summary["steps"] > 0
 
 
+def test_frictionless_fill_on_a_smooth_wall_is_hydrostatic(tmp_path_factory):
+    """b1 = 0, b2 = 0 (no shear strength) against a smooth wall: a liquid at rest, so the wall pressure is exactly
+    ρ g (H − z) (K = 1) and the floor carries the whole weight. It needs the node on the axis to be held by the
+    gate (the axisymmetric contact weight 2π r̃, `contact.ContactState`) and the wall-floor corner node by both
+    tools (`tools.ToolSet` corners): without either, that node sank into the floor and an element inverted."""
+    out = tmp_path_factory.mktemp("hydrostatic") if MPI.COMM_WORLD.rank == 0 else None
+    out = MPI.COMM_WORLD.bcast(out, root=0)
+    case = load_case("silo-quick", TINY + ["material.friction=0.0", "silo.wall_friction=0.0"])
+    confinement = scenes.run(case, out)["confinement"]
+    # Measured the same serially and under `mpirun -n 2`: 1 + 1e-8, K = 1 + 1e-9, 0.23 %, 1.3 mm/s.
+    assert confinement["bottom_force_over_weight"] == pytest.approx(1.0, abs=1e-3)
+    assert confinement["lateral_pressure_ratio"] == pytest.approx(1.0, abs=0.01)
+    assert confinement["wall_pressure_rms_dev_rel"] < 0.01
+    assert confinement["max_velocity_m_s"] < 0.01, "at rest"
+
+
 def test_tiny_silo_discharges_through_the_outlet(shared_tmp):
     """The gate opens at 0.3 s and the fill flows out for 0.3 s with remeshing and the outlet sink: material
     leaves, remaining + discharged + the material's own volume change = initial (the ledger; remeshing itself

@@ -16,9 +16,9 @@ import pytest
 from dolfinx_pfem import cli, studies
 from dolfinx_pfem.errors import ConfigError
 
-# A 1 m × 1 m fill filled over 0.15 s, at rest at 0.3 s (as in test_silo_scene.py). b1 = 1 (the study's 0.5 suits
-# the paper silo's mesh, see studies.HYDROSTATIC_B1; on this 50 mm mesh it does not settle: K 0.94 and 1.13 at
-# 0.3 s, measured): the fill stays elastic behind the smooth wall, at rest (kinetic energy 2e-3 J).
+# A 1 m × 1 m fill filled over 0.15 s, at rest at 0.3 s (as in test_silo_scene.py). b1 = 1 instead of the study's
+# b1 = 0 (a liquid, K = 1 at every κ: checked in test_silo_scene.py): the fill stays elastic behind the smooth wall,
+# at rest (kinetic energy 2e-3 J), so its K0 = ν/(1 − ν) shows the approach to hydrostatic as κ grows.
 TINY = ["silo.diameter=1.0", "silo.fill_height=1.0", "silo.outlet_diameter=0.2", "silo.outlet_edge_radius=0.01",
         "silo.fill_time=0.15", "silo.outlet_open_time=0.3", "mesh.size=0.1", "mesh.fine_size=0.05",
         "output.every=0.1", "output.fields=false", "material.friction=1.0"]

@@ -443,6 +443,25 @@ def test_toolset_picks_nearest_tool():
     assert gate_only.closest([[0.0, 1.0]], 1.0, max_distance=10.0)[1][0] == 10.0
 
 
+def test_corner_partner_is_the_other_tool_of_its_pair():
+    """The silo's wall and floor are a corner pair: a point closest to the wall gets the floor as its partner (its
+    distance, normal and velocity), and vice versa; the gate has none (−1, +inf). Bad pairs are refused."""
+    silo = T.silo_tools(4.2, 0.48, 0.04, 0.5)
+    assert silo.has_corners and not T.ToolSet([T.Plane((0, 0), (0, 1))]).has_corners
+    x = np.array([[2.09, 0.02], [2.05, 0.01], [0.05, 0.2]])
+    idx, _, _, _ = silo.closest(x, 0.0)
+    np.testing.assert_array_equal(idx, [0, 1, 2])
+    partner, d, n, v = silo.partner(x, idx, 0.0)
+    np.testing.assert_array_equal(partner, [1, 0, -1])
+    np.testing.assert_allclose(d[:2], [0.02, 0.05], atol=1e-12)
+    np.testing.assert_allclose(n[:2], [[0.0, 1.0], [-1.0, 0.0]], atol=1e-12)
+    assert d[2] == np.inf and not n[2].any() and not v.any()
+    wall, floor = silo[0], silo[1]
+    for corners in ([("wall", "wall")], [("wall", "floor"), ("floor", "gate")], [("wall", "roof")]):
+        with pytest.raises(ValueError):
+            T.ToolSet([wall, floor, silo[2]], corners=corners)
+
+
 def test_resultants_and_linearised_gap():
     """Force and torque about each tool's reference point (hand values, 1e-12); the linearised gap is exact for a
     plane and first-order for a disk (error ≤ |Δu|²/ρ)."""

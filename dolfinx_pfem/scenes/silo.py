@@ -237,7 +237,7 @@ def wall_pressure_profile(step: MixedStep, radius: float, axisymmetric: bool):
     x = step.msh.geometry.x[:owned]
     size = float(np.min(step.cell_size(), initial=np.inf))
     at_wall = np.abs(x[:, 0] - radius) < 0.05 * comm.allreduce(size, op=MPI.MIN)
-    gathered = comm.gather((x[at_wall, 1], step.contact.pressure[:owned][at_wall],
+    gathered = comm.gather((x[at_wall, 1], step.contact.tool_pressure("wall")[:owned][at_wall],
                             step.nodal_pressure()[:owned][at_wall]), root=0)
     if comm.rank != 0:
         return np.empty(0), np.empty(0), np.empty(0)
