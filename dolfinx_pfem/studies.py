@@ -15,8 +15,8 @@ Studies (:data:`STUDIES`):
 - ``silo-hydrostatic`` (Fig. 9a): smooth wall (μ = 0), b1 = :data:`HYDROSTATIC_B1` = 0 (no shear strength: a
   liquid), bulk modulus κ swept, confinement only: the wall pressure against the hydrostatic ρ g (H − z), H the
   settled fill height.
-- ``silo-wall-pressure`` (Fig. 9b): b1 = 0.2-1.15 with the case's wall friction (b1 ≤ 0.1 fails with an inverted
-  element at μ = 0.6), confinement only: wall pressure profiles against Janssen's law with the measured K.
+- ``silo-wall-pressure`` (Fig. 9b): b1 = 0-1.15 with the case's wall friction, confinement only: wall pressure
+  profiles against Janssen's law with the measured K (at b1 = 0 a liquid: the wall takes no load, K = 1).
 - ``mill-speed`` (Fig. 17): the lab mill at 35, 65 and 95 % of the critical speed (`[mill] speed_fraction`):
   mean power and the three torque estimates of the measured revolution against the speed.
 - ``mill-rods`` (Fig. 20): the lab mill without (value 0) and with (value 1) the paper's steel rods,
@@ -102,8 +102,8 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
           lambda k: f"kappa-{k / 1e6:g}MPa",
           "b1 = 0.5, smooth wall, bulk modulus 6-600 MPa, confinement only: wall pressure vs rho g (H - z) (Fig. 9a)",
           fixed=(f"material.friction={HYDROSTATIC_B1!r}", "silo.wall_friction=0.0")),
-    Study("silo-wall-pressure", "material.friction", (0.2, 0.5, 0.7, 1.0, 1.15), "silo", "confinement", "b1",
-          _fmt_b1, "b1 = 0.2-1.15 with the case's wall friction, confinement only: wall pressure vs Janssen "
+    Study("silo-wall-pressure", "material.friction", (0.0, 0.1, 0.2, 0.5, 0.7, 1.0, 1.15), "silo", "confinement",
+          "b1", _fmt_b1, "b1 = 0-1.15 with the case's wall friction, confinement only: wall pressure vs Janssen "
                    "(Fig. 9b)"),
     Study("mill-speed", "mill.speed_fraction", (0.35, 0.65, 0.95), "mill", "mill", "speed_fraction",
           lambda f: f"speed-{100 * f:.0f}pct",

@@ -59,7 +59,7 @@ def test_confinement_studies_stop_at_the_opening_and_refuse_time_end():
     study, runs = studies.plan("silo-wall-pressure", overrides=["silo.outlet_open_time=0.4"])
     assert [value for _, value, _ in runs] == list(study.values)
     assert all(case.time.end == 0.4 and case.material.friction == value for _, value, case in runs)
-    assert runs[0][2].name == "silo-wall-pressure-b1-0.20"
+    assert runs[0][2].name == "silo-wall-pressure-b1-0.00"
     with pytest.raises(ConfigError, match=r"time\.end"):
         studies.plan("silo-hydrostatic", overrides=["time.end=2"])
 
