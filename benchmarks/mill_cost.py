@@ -7,6 +7,7 @@ phases summed over every mesh of the run and the remeshes' phases), or runs the 
     OPENBLAS_NUM_THREADS=1 .venv/bin/dolfinx-pfem study mill-rods --out results/study-mill-rods     # ~40 min
     python3 benchmarks/mill_cost.py                       # reads results/study-mill-{speed,rods}
     python3 benchmarks/mill_cost.py --run                 # runs both studies first
+    python3 benchmarks/mill_cost.py --update --rods-study results/new-rods   # re-read one study, keep the rest
 
 Per run: speed, rods, nodes, steps, mean Δt, wall time per simulated second, milliseconds per step by phase
 (assembly, linear solve, material update, rods' coupled solve, other step work, remeshing amortised per step,
@@ -86,6 +87,9 @@ def main(argv=None) -> int:
     parser.add_argument("--speed-study", type=Path, default=REPO / "results" / "study-mill-speed")
     parser.add_argument("--rods-study", type=Path, default=REPO / "results" / "study-mill-rods")
     parser.add_argument("--run", action="store_true", help="run both studies first")
+    parser.add_argument("--update", action="store_true",
+                        help="keep the existing record's rows whose run (speed-35pct, rods, ...) is not read now "
+                             "(their directories may be gone); each row names its study directory and run")
     args = parser.parse_args(argv)
     if args.run:
         for name, out in (("mill-speed", args.speed_study), ("mill-rods", args.rods_study)):
@@ -95,6 +99,10 @@ def main(argv=None) -> int:
     if not rows:
         print(f"no mill runs under {args.speed_study} or {args.rods_study} (use --run)", file=sys.stderr)
         return 2
+    if args.update and (RESULTS / "mill_cost.json").exists():
+        fresh = {r["run"].rpartition("/")[2]: r for r in rows}
+        old = json.loads((RESULTS / "mill_cost.json").read_text())["results"]
+        rows = [fresh.pop(r["run"].rpartition("/")[2], r) for r in old] + list(fresh.values())
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from record import write_record
 

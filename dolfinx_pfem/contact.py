@@ -79,7 +79,7 @@ class ContactState:
             corner pairs add a second constraint layer, see the module docstring).
         penalty: Nitsche γ0 (dimensionless; γ = γ0 E/h).
         young_modulus: E of the material, Pa (UFL expression, e.g. from the cellwise bulk modulus).
-        axisymmetric: the section is (r, z): the boundary terms carry the weight 2π r̃ (see `surface_radius`).
+        axisymmetric: the section is (r, z): the boundary terms carry the weight 2π r̃ (`_update_surface_radius`).
         recovery_speed: largest speed, m/s, at which a node that has penetrated a tool is pushed back out, or
             (Impl-Ex) an active node slightly off the tool is pulled back onto it (None:
             the whole penetration in one step). The Impl-Ex status lags one step, so a moving tool (a lifter)
