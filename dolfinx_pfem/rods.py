@@ -10,8 +10,8 @@ increment q = (ΔX, ΔY, Δθ) over the step is an unknown of the step:
 - The Impl-Ex step is linear, and q enters it only through two nodal fields of the contact (on the nodes whose
   closest tool is the rod): the gap, by −n·ΔX, and the tool's surface displacement, by ΔX + Δθ e_z × (x_s − c).
   So the material's solution is x(q) = x₀ + Σ_l S_l (q_l − q̂_l), q̂ = Δt (v_n, ω_n) the prediction the contact
-  data were set for, with S_l = −A⁻¹ ∂F/∂q_l: one vector assembly (of the contact terms only) and one back
-  substitution with the step's factorised matrix per rod and component.
+  data were set for, with S_l = −A⁻¹ ∂F/∂q_l: one vector assembly (of the contact terms only) per rod and
+  component, and all their back substitutions with the step's factorised matrix in one multi-column solve.
 - The material's load on the rods (force, torque about the centre; per metre of depth, from the consistent nodal
   contact forces) is affine in x and q: L(q) = L₀ + K (q − q̂), K by one boundary assembly per column.
 - Each rod obeys backward Euler, the continuum's own integrator: m (q_t/Δt − v_n)/Δt = L_t + m g and
@@ -172,18 +172,36 @@ class RodCoupling:
         for k in range(2):
             target_tool.x.array[2 * contact.v_dof + k] = tool[:, k]
 
-    def _solution_response(self) -> np.ndarray:
-        """S = −A⁻¹ ∂F/∂q for the directions currently set (local array of the solution's layout)."""
+    def _solution_responses(self, directions: list) -> np.ndarray:
+        """S = −A⁻¹ ∂F/∂q for every (gap, tool) direction pair, (local solution size incl. ghosts, columns): one
+        sensitivity assembly per direction, then all back substitutions with the step's factorisation at once
+        (a dense multi-column solve: one call of the direct solver instead of one per column)."""
         step = self.step
-        with self.vector.localForm() as local:
-            local.set(0.0)
-        fem_petsc.assemble_vector(self.vector, self.sensitivity)
-        self.vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        fem_petsc.set_bc(self.vector, step.bcs, scale=0.0)
-        step.ksp.solve(self.vector, self.response)
-        self.response.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
-        with self.response.localForm() as local:
-            return -local.array.copy()
+        rows = self.vector.getLocalSize()
+        rhs = PETSc.Mat().createDense(((rows, PETSc.DECIDE), (PETSc.DECIDE, len(directions))), comm=step.comm)
+        rhs.setUp()
+        columns = rhs.getDenseArray()
+        for j, (gap, tool) in enumerate(directions):
+            self._set_fields(gap, tool, self.gap_direction, self.tool_direction)
+            with self.vector.localForm() as local:
+                local.set(0.0)
+            fem_petsc.assemble_vector(self.vector, self.sensitivity)
+            self.vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            fem_petsc.set_bc(self.vector, step.bcs, scale=0.0)
+            columns[:, j] = self.vector.array
+        rhs.assemble()
+        solutions = rhs.duplicate()
+        step.ksp.getPC().getFactorMatrix().matSolve(rhs, solutions)
+        owned = solutions.getDenseArray()
+        responses = np.empty((step.solution.x.array.size, len(directions)))
+        for j in range(len(directions)):
+            self.response.array[:] = owned[:, j]
+            self.response.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            with self.response.localForm() as local:
+                responses[:, j] = -local.array
+        rhs.destroy()
+        solutions.destroy()
+        return responses
 
     def _loads(self, t: float) -> np.ndarray:
         """Load of the material on every rod at the current solution and contact fields: (fx, fy, torque about
@@ -223,20 +241,18 @@ class RodCoupling:
         gap0 = base_gap[contact.q_dof]
         tool0 = base_tool.reshape(-1, 2)[contact.v_dof]
         stiffness = np.zeros((COMPONENTS * n_rods, COMPONENTS * n_rods))
-        columns = []                                   # (column, solution response, gap and tool directions)
+        columns = []                                   # (column, gap and tool directions) of the rods in contact
         for r, rod in enumerate(system.rods):
             if in_contact[r] == 0:
                 continue
             mine = rod_of_node == r
             for component in range(COMPONENTS):
-                gap, tool = self._directions(normal, mine, rod.radius, component)
-                self._set_fields(gap, tool, self.gap_direction, self.tool_direction)
-                response = self._solution_response()
-                step.solution.x.array[:] = base_solution + response
-                self._set_fields(gap0 + gap, tool0 + tool, c.gap, c.tool_increment)
-                column = COMPONENTS * r + component
-                stiffness[:, column] = self._loads(t) - loads0
-                columns.append((column, response, gap, tool))
+                columns.append((COMPONENTS * r + component, *self._directions(normal, mine, rod.radius, component)))
+        responses = self._solution_responses([(gap, tool) for _, gap, tool in columns]) if columns else None
+        for j, (column, gap, tool) in enumerate(columns):
+            step.solution.x.array[:] = base_solution + responses[:, j]
+            self._set_fields(gap0 + gap, tool0 + tool, c.gap, c.tool_increment)
+            stiffness[:, column] = self._loads(t) - loads0
 
         mass = system.mass_matrix()
         weight = np.tile([0.0, -system.gravity, 0.0], n_rods) * mass
@@ -250,8 +266,8 @@ class RodCoupling:
             return reason
         change = increment - predicted
         solution, gap_nodes, tool_nodes = base_solution.copy(), gap0.copy(), tool0.copy()
-        for column, response, gap, tool in columns:
-            solution += change[column] * response
+        for j, (column, gap, tool) in enumerate(columns):
+            solution += change[column] * responses[:, j]
             gap_nodes += change[column] * gap
             tool_nodes += change[column] * tool
         step.solution.x.array[:] = solution
