@@ -309,6 +309,13 @@ _SCENE_SECTIONS: dict[str, type] = {"silo": SiloConfig, "column": ColumnConfig, 
 _CASE_KEYS = ("name", "scene", "model", "gravity", "description")
 _ALL_SECTIONS = ("case", *_SECTIONS, *_SCENE_SECTIONS)
 _DEFAULT_MODEL = {"silo": "axisymmetric", "column": "plane_strain", "mill": "plane_strain"}
+#: Keys of the common sections a scene does not read, and what sets that quantity instead: given, they are an error
+#: (a user setting them expects an effect).
+_NOT_READ_BY_SCENE = {
+    "mill": (("time", "end", "its length is [mill] ramp_time plus [mill] revolutions at the full speed"),
+             ("output", "markers", "the mill has no marker layers"),
+             ("output", "marker_heights", "the mill has no marker layers")),
+}
 
 
 def _fields(cls: type) -> dict[str, dataclasses.Field]:
@@ -597,6 +604,10 @@ def _from_raw(raw: dict, default_name: str) -> Case:
     for other in _SCENE_SECTIONS:
         if other != scene and other in raw:
             raise ConfigError(f"[{other}]: section does not belong to scene {_fmt(scene)}")
+    for section, key, instead in _NOT_READ_BY_SCENE.get(scene, ()):
+        if key in raw.get(section, {}):
+            raise ConfigError(f"[{section}] {key} = {_fmt(raw[section][key])}: scene {_fmt(scene)} does not read "
+                              f"it ({instead})")
     sections = {name: _build(cls, name, raw.get(name, {})) for name, cls in _SECTIONS.items()}
     sections[scene] = _build(_SCENE_SECTIONS[scene], scene, raw.get(scene, {}))
     case = Case(**values, **sections)
@@ -641,6 +652,8 @@ def case_to_dict(case: Case) -> dict:
         sec = getattr(case, name)
         if sec is not None:
             out[name] = _plain(sec)
+    for section, key, _ in _NOT_READ_BY_SCENE.get(case.scene, ()):
+        out[section].pop(key, None)
     return out
 
 

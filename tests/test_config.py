@@ -226,6 +226,8 @@ BAD = [
     (SILO + "[output]\nmarker_heights = [1.0, 7.0]\n", ["marker_heights[1] = 7.0 m", "fill_height = 6.4 m"]),
     (SILO + "[mesh]\nfine_size = 0.5\n", ["[mesh] fine_size = 0.5 m", "[mesh] size = 0.1 m"]),
     (MILL + "[mill]\nfilling = 1.5\n", ["[mill] filling = 1.5: must be < 1"]),
+    (MILL + "[time]\nend = 0.6\n", ['[time] end = 0.6: scene "mill" does not read it', "[mill] revolutions"]),
+    (MILL + "[output]\nmarkers = 3\n", ['[output] markers = 3: scene "mill" does not read it']),
     (MILL + "[mill]\nfilling = 0.0\n", ["[mill] filling = 0.0: must be > 0"]),
     (MILL + "[mill]\nfilling = 1\n", ["[mill] filling = 1.0: must be < 1"]),
     (MILL + "[mill]\nspeed_fraction = 2.5\n", ["[mill] speed_fraction = 2.5: must be <= 2"]),
