@@ -137,7 +137,7 @@ class TimeConfig:
 
     dt: float = param(2e-4, unit="s", gt=0, doc="(initial) time step",
                       rule="min_dt ≤ dt ≤ max_dt when adaptive; dt ≤ end")
-    end: float = param(1.0, unit="s", gt=0, doc="simulated end time")
+    end: float = param(1.0, unit="s", gt=0, doc="simulated end time (silo, column; the mill runs ramp_time + revolutions)")
     adaptive: bool = param(True, doc="adapt the time step to the flow")
     max_dt: float = param(5e-3, unit="s", gt=0, doc="largest adaptive time step")
     min_dt: float = param(1e-6, unit="s", gt=0, doc="smallest adaptive time step", rule="≤ max_dt")
