@@ -68,6 +68,7 @@ class ContactLayer:
         self.pressure = np.zeros(nodes)                     # contact pressure λ ≥ 0 at the nodes, Pa
         self.tool = np.zeros(nodes, dtype=np.int64)
         self.forms = None
+        self.force_expression = None                        # UFL of the nodal contact forces (test function of V)
 
 
 class ContactState:
@@ -152,10 +153,11 @@ class ContactState:
             c = layer.coefficients
             _, _, normal_trial, tangential_trial = nitsche_quantities(self.msh, du, p, deviatoric_stress, c)
             traction = contact_traction(self.msh, du, p, deviatoric_stress, c, frozen)
+            layer.force_expression = weight * ufl.dot(traction, v) * ds
             layer.forms = {
                 "normal_trial": fem.form(weight * normal_trial * q * ds),
                 "tangential_trial": fem.form(weight * tangential_trial * q * ds),
-                "force": fem.form(weight * ufl.dot(traction, v) * ds),
+                "force": fem.form(layer.force_expression),
             }
 
     # ---------------------------------------------------------------- before a solve

@@ -13,7 +13,8 @@ increment q = (ΔX, ΔY, Δθ) over the step is an unknown of the step:
   data were set for, with S_l = −A⁻¹ ∂F/∂q_l: one vector assembly (of the contact terms only) per rod and
   component, and all their back substitutions with the step's factorised matrix in one multi-column solve.
 - The material's load on the rods (force, torque about the centre; per metre of depth, from the consistent nodal
-  contact forces) is affine in x and q: L(q) = L₀ + K (q − q̂), K by one boundary assembly per column.
+  contact forces) is affine in x and q: L(q) = L₀ + K (q − q̂), K from the forces' derivatives (three boundary
+  matrices per step) times the columns of S and of the directions.
 - Each rod obeys backward Euler, the continuum's own integrator: m (q_t/Δt − v_n)/Δt = L_t + m g and
   I (q_θ/Δt − ω_n)/Δt = L_θ, i.e. (M/Δt² − K) q = L₀ − K q̂ + M v_n/Δt + M g.
 - Collisions: no rod comes closer than `clearance` to the wall tool or another rod at the end of the step,
@@ -148,6 +149,14 @@ class RodCoupling:
         self.sensitivity = fem.form(sensitivity)
         self.vector = fem_petsc.create_vector(self.sensitivity)
         self.response = step.solution.vector.duplicate()
+        # The nodal contact forces (closest-tool layer) are affine in the solution, the gap and the tool increment
+        # under Impl-Ex: their derivatives give the loads' change along every direction by matrix products.
+        force = contact.layers[0].force_expression
+        self.load_sensitivity = [fem.form(ufl.derivative(force, field, ufl.TrialFunction(space)))
+                                 for field, space in ((step.solution, step.W), (c.gap, contact.Q),
+                                                      (c.tool_increment, contact.V))]
+        self.load_matrices = [fem_petsc.create_matrix(form) for form in self.load_sensitivity]
+        self.force_change = fem.Function(contact.V, name="rod_force_change")
         self.owned = step.msh.geometry.index_map().size_local
         self.rod_of_tool = np.full(len(contact.tools.tools), -1, dtype=np.int64)   # tool index -> rod, or -1
         self.rod_of_tool[system.tool_index] = np.arange(len(system.rods))
@@ -172,15 +181,23 @@ class RodCoupling:
         for k in range(2):
             target_tool.x.array[2 * contact.v_dof + k] = tool[:, k]
 
-    def _solution_responses(self, directions: list) -> np.ndarray:
-        """S = −A⁻¹ ∂F/∂q for every (gap, tool) direction pair, (local solution size incl. ghosts, columns): one
-        sensitivity assembly per direction, then all back substitutions with the step's factorisation at once
-        (a dense multi-column solve: one call of the direct solver instead of one per column)."""
-        step = self.step
-        rows = self.vector.getLocalSize()
-        rhs = PETSc.Mat().createDense(((rows, PETSc.DECIDE), (PETSc.DECIDE, len(directions))), comm=step.comm)
-        rhs.setUp()
-        columns = rhs.getDenseArray()
+    def _responses(self, directions: list) -> tuple[np.ndarray, np.ndarray]:
+        """For every (gap, tool) direction pair of a unit q_l: the solution's response S_l = −A⁻¹ ∂F/∂q_l (local
+        array incl. ghosts, (size, columns)) and the change of the nodal contact forces on the material it brings,
+        (columns, owned nodes, 2), N. One sensitivity assembly per direction; then all back substitutions with the
+        step's factorisation in one multi-column solve, and the forces by three sparse-times-dense products."""
+        step, contact = self.step, self.step.contact
+        count = len(directions)
+
+        def dense(local_rows: int):
+            matrix = PETSc.Mat().createDense(((local_rows, PETSc.DECIDE), (PETSc.DECIDE, count)), comm=step.comm)
+            matrix.setUp()
+            return matrix
+
+        rhs = dense(self.vector.getLocalSize())
+        gaps = dense(self.gap_direction.vector.getLocalSize())
+        tools = dense(self.tool_direction.vector.getLocalSize())
+        rhs_columns, gap_columns, tool_columns = rhs.getDenseArray(), gaps.getDenseArray(), tools.getDenseArray()
         for j, (gap, tool) in enumerate(directions):
             self._set_fields(gap, tool, self.gap_direction, self.tool_direction)
             with self.vector.localForm() as local:
@@ -188,36 +205,56 @@ class RodCoupling:
             fem_petsc.assemble_vector(self.vector, self.sensitivity)
             self.vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
             fem_petsc.set_bc(self.vector, step.bcs, scale=0.0)
-            columns[:, j] = self.vector.array
-        rhs.assemble()
+            rhs_columns[:, j] = self.vector.array
+            gap_columns[:, j] = self.gap_direction.vector.array
+            tool_columns[:, j] = self.tool_direction.vector.array
+        for matrix in (rhs, gaps, tools):
+            matrix.assemble()
         solutions = rhs.duplicate()
         step.ksp.getPC().getFactorMatrix().matSolve(rhs, solutions)
-        owned = solutions.getDenseArray()
-        responses = np.empty((step.solution.x.array.size, len(directions)))
-        for j in range(len(directions)):
-            self.response.array[:] = owned[:, j]
+        solutions.scale(-1.0)
+
+        for matrix, form in zip(self.load_matrices, self.load_sensitivity):
+            matrix.zeroEntries()
+            fem_petsc.assemble_matrix(matrix, form)
+            matrix.assemble()
+        products = [matrix.matMult(columns)
+                    for matrix, columns in zip(self.load_matrices, (solutions, gaps, tools))]
+        force_columns = sum(product.getDenseArray() for product in products)
+
+        responses = np.empty((step.solution.x.array.size, count))
+        forces = np.empty((count, self.owned, 2))
+        solution_columns = solutions.getDenseArray()
+        for j in range(count):
+            self.response.array[:] = solution_columns[:, j]
             self.response.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
             with self.response.localForm() as local:
-                responses[:, j] = -local.array
-        rhs.destroy()
-        solutions.destroy()
-        return responses
+                responses[:, j] = local.array
+            self.force_change.vector.array[:] = force_columns[:, j]
+            self.force_change.x.scatter_forward()
+            forces[j] = self.force_change.x.array.reshape(-1, 2)[contact.v_dof][: self.owned]
+        for matrix in (rhs, gaps, tools, solutions, *products):
+            matrix.destroy()
+        return responses, forces
 
-    def _loads(self, t: float) -> np.ndarray:
-        """Load of the material on every rod at the current solution and contact fields: (fx, fy, torque about
-        its centre at t) per rod, (3R,) (collective)."""
+    def _loads(self, forces: np.ndarray, t: float) -> np.ndarray:
+        """Load on every rod of nodal contact forces on the material at the owned nodes, (..., owned nodes, 2), N:
+        (fx, fy, torque about its centre at t) per rod, (..., 3R) (collective). The rods feel the reaction."""
         step, system = self.step, self.system
-        forces = -step.contact.nodal_forces()[0, : self.owned]       # on the rods (the closest-tool layer)
         rod = self.rod_of_tool[step.contact.closest[: self.owned]]
         mine = rod >= 0
-        rod, f = rod[mine], forces[mine]
+        rod = rod[mine]
         arm = step.msh.geometry.x[: self.owned, :2][mine] - system.centres(t)[rod]
         n_rods = len(system.rods)
-        local = np.stack([np.bincount(rod, weights=f[:, 0], minlength=n_rods),
-                          np.bincount(rod, weights=f[:, 1], minlength=n_rods),
-                          np.bincount(rod, weights=arm[:, 0] * f[:, 1] - arm[:, 1] * f[:, 0], minlength=n_rods)],
-                         axis=1)
-        return step.comm.allreduce(local, op=MPI.SUM).ravel()
+        batch = forces.reshape(-1, self.owned, 2)
+        local = np.zeros((batch.shape[0], n_rods, COMPONENTS))
+        for k, on_material in enumerate(batch):
+            f = -on_material[mine]
+            local[k, :, 0] = np.bincount(rod, weights=f[:, 0], minlength=n_rods)
+            local[k, :, 1] = np.bincount(rod, weights=f[:, 1], minlength=n_rods)
+            local[k, :, 2] = np.bincount(rod, weights=arm[:, 0] * f[:, 1] - arm[:, 1] * f[:, 0], minlength=n_rods)
+        total = step.comm.allreduce(local, op=MPI.SUM)
+        return total.reshape(forces.shape[:-2] + (COMPONENTS * n_rods,))
 
     # ------------------------------------------------------------------ the coupled solve
     def solve(self, dt: float) -> str:
@@ -237,7 +274,7 @@ class RodCoupling:
         owned_rods = rod_of_node[: self.owned]
         in_contact = step.comm.allreduce(np.bincount(owned_rods[owned_rods >= 0], minlength=n_rods), op=MPI.SUM)
 
-        loads0 = self._loads(t)
+        loads0 = self._loads(contact.nodal_forces()[0, : self.owned], t)   # the closest-tool layer
         gap0 = base_gap[contact.q_dof]
         tool0 = base_tool.reshape(-1, 2)[contact.v_dof]
         stiffness = np.zeros((COMPONENTS * n_rods, COMPONENTS * n_rods))
@@ -248,11 +285,10 @@ class RodCoupling:
             mine = rod_of_node == r
             for component in range(COMPONENTS):
                 columns.append((COMPONENTS * r + component, *self._directions(normal, mine, rod.radius, component)))
-        responses = self._solution_responses([(gap, tool) for _, gap, tool in columns]) if columns else None
-        for j, (column, gap, tool) in enumerate(columns):
-            step.solution.x.array[:] = base_solution + responses[:, j]
-            self._set_fields(gap0 + gap, tool0 + tool, c.gap, c.tool_increment)
-            stiffness[:, column] = self._loads(t) - loads0
+        responses = None
+        if columns:
+            responses, force_changes = self._responses([(gap, tool) for _, gap, tool in columns])
+            stiffness[:, [column for column, _, _ in columns]] = self._loads(force_changes, t).T
 
         mass = system.mass_matrix()
         weight = np.tile([0.0, -system.gravity, 0.0], n_rods) * mass
@@ -321,6 +357,13 @@ class RodCoupling:
                 return q, ""
             active[np.argmax(violation)] = True
         return q, f"rod collisions unresolved after {MAX_ACTIVE_SET_ITERATIONS} active-set iterations"
+
+    def destroy(self) -> None:
+        """Free the PETSc objects (collective)."""
+        for matrix in self.load_matrices:
+            matrix.destroy()
+        self.vector.destroy()
+        self.response.destroy()
 
     def commit(self, dt: float) -> None:
         """Move the rods by the increments of the accepted step."""

@@ -684,6 +684,8 @@ class MixedStep:
         self.ksp.destroy()
         self.A.destroy()
         self.b.destroy()
+        if self.rods is not None:
+            self.rods.destroy()
 
 
 @dataclass
