@@ -100,13 +100,16 @@ class ContactState:
         self.v_dof = _node_to_dof(self.V, msh)
         self.surface_radius = None
         self.weight = 1.0                               # dV_Γ / ds: 1 m of depth in plane strain
+        q = ufl.TestFunction(self.Q)
+        self._facet_length = fem.form(q * nodal_ds(msh))
+        # Local nodes (ghosts too) on the exterior facets: the contact terms see only these, so the tools are
+        # evaluated there alone (interior nodes hold no tool).
+        self.boundary_nodes = np.flatnonzero(_assemble(self._facet_length)[self.q_dof] > 0.0)
         if axisymmetric:
             self.surface_radius = fem.Function(self.Q, name="contact_radius")
             self.weight = 2.0 * np.pi * self.surface_radius
-            q = ufl.TestFunction(self.Q)
             radius = ufl.SpatialCoordinate(msh)[0]
             self._radius_moment = fem.form(radius * q * ufl.ds(domain=msh, metadata={"quadrature_degree": 2}))
-            self._facet_length = fem.form(q * nodal_ds(msh))
         n = msh.geometry.x.shape[0]
         penalty = fem.Constant(msh, PETSc.ScalarType(penalty))
         self.layers = [ContactLayer(self.Q, self.V, penalty, young_modulus, "", n)]
@@ -173,14 +176,28 @@ class ContactState:
         if self.surface_radius is not None:
             self._update_surface_radius()
         size = self._node_size()
-        index, distance, normal, tool_velocity = self.tools.closest(x, time_end)
-        now = np.minimum(self.tools.distance(x, time_end - dt), FAR) if self.recovery_speed is not None else None
-        self._prepare_layer(self.layers[0], index, distance, normal, tool_velocity, now, dt, velocity, size)
+        on = self.boundary_nodes
+        xb = x[on]
+
+        def everywhere(tool, distance, normal, tool_velocity, now):
+            """Boundary values on all local nodes: no tool (−1), far, zero normal and velocity inside."""
+            full = (np.full(x.shape[0], -1, dtype=np.int64), np.full(x.shape[0], FAR), np.zeros(x.shape),
+                    np.zeros(x.shape), None if now is None else np.full(x.shape[0], FAR))
+            for target, values in zip(full, (tool, distance, normal, tool_velocity, now)):
+                if target is not None:
+                    target[on] = values
+            return full
+
+        index, distance, normal, tool_velocity = self.tools.closest(xb, time_end)
+        now = np.minimum(self.tools.distance(xb, time_end - dt), FAR) if self.recovery_speed is not None else None
+        self._prepare_layer(self.layers[0], *everywhere(index, distance, normal, tool_velocity, now), dt, velocity,
+                            size)
         if len(self.layers) > 1:
-            partner, distance, normal, tool_velocity = self.tools.partner(x, index, time_end)
+            partner, distance, normal, tool_velocity = self.tools.partner(xb, index, time_end)
             if self.recovery_speed is not None:
-                now = np.minimum(self.tools.partner(x, index, time_end - dt)[1], FAR)
-            self._prepare_layer(self.layers[1], partner, distance, normal, tool_velocity, now, dt, velocity, size)
+                now = np.minimum(self.tools.partner(xb, index, time_end - dt)[1], FAR)
+            self._prepare_layer(self.layers[1], *everywhere(partner, distance, normal, tool_velocity, now), dt,
+                                velocity, size)
 
     def _prepare_layer(self, layer: ContactLayer, index, distance, normal, tool_velocity, now, dt, velocity,
                        size) -> None:

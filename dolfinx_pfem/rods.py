@@ -163,6 +163,10 @@ class RodCoupling:
         self.increment = None
 
     # ------------------------------------------------------------------ pieces
+    def _rod_of(self, tool: np.ndarray) -> np.ndarray:
+        """The rod of each node's tool index (−1: no tool, or a tool that is not a rod)."""
+        return np.where(tool >= 0, self.rod_of_tool[tool], -1)
+
     def _directions(self, normal: np.ndarray, mine: np.ndarray, radius: float, component: int):
         """Nodal changes of (gap, tool increment) per unit q_component of one rod, on the nodes it is closest to."""
         gap = np.zeros(mine.size)
@@ -241,7 +245,7 @@ class RodCoupling:
         """Load on every rod of nodal contact forces on the material at the owned nodes, (..., owned nodes, 2), N:
         (fx, fy, torque about its centre at t) per rod, (..., 3R) (collective). The rods feel the reaction."""
         step, system = self.step, self.system
-        rod = self.rod_of_tool[step.contact.closest[: self.owned]]
+        rod = self._rod_of(step.contact.closest[: self.owned])
         mine = rod >= 0
         rod = rod[mine]
         arm = step.msh.geometry.x[: self.owned, :2][mine] - system.centres(t)[rod]
@@ -270,7 +274,7 @@ class RodCoupling:
         base_tool = c.tool_increment.x.array.copy()
         base_solution = step.solution.x.array.copy()
         normal = c.normal.x.array.reshape(-1, 2)[contact.v_dof]
-        rod_of_node = self.rod_of_tool[contact.closest]           # the rod each node is closest to, or −1
+        rod_of_node = self._rod_of(contact.closest)                # the rod each node is closest to, or −1
         owned_rods = rod_of_node[: self.owned]
         in_contact = step.comm.allreduce(np.bincount(owned_rods[owned_rods >= 0], minlength=n_rods), op=MPI.SUM)
 
