@@ -268,3 +268,60 @@ def test_new_ufl_domain_per_mesh():
     area = [comm.allreduce(fem.assemble_scalar(fem.form(fem.Constant(m.mesh, 1.0) * ufl.dx(domain=m.mesh))),
                            op=MPI.SUM) for m in (a, b)]
     assert area == pytest.approx([1.0, 2.0], abs=1e-13)
+
+
+def _bow_tie(n: int = 6) -> ParticleMesh:
+    """Two unit squares of n×n right triangles meeting at the single vertex (1, 1) (a pinch)."""
+    ticks = np.linspace(0.0, 1.0, n + 1)
+    gx, gy = np.meshgrid(ticks, ticks)
+    square = np.column_stack([gx.ravel(), gy.ravel()])
+    i, j = np.meshgrid(np.arange(n), np.arange(n))
+    a = (j * (n + 1) + i).ravel()
+    tris = np.concatenate([np.column_stack([a, a + 1, a + n + 2]), np.column_stack([a, a + n + 2, a + n + 1])])
+    corner = n * (n + 1) + n                                   # (1, 1) in the first square, (0, 0) in the second
+    # rows of the second square's points: its (0, 0) is the corner, the others follow the first square's
+    second = np.concatenate([[corner], square.shape[0] + np.arange(square.shape[0] - 1)])
+    points = np.vstack([square, (square + 1.0)[1:]])
+    tris = np.vstack([tris, second[tris]])
+    edges = boundary_edges_of(tris)
+    return ParticleMesh(points, tris, edges, np.full(edges.shape[0], FREE_SURFACE, np.int32))
+
+
+@pytest.mark.serial
+def test_pinch_groups_of_a_bow_tie():
+    from dolfinx_pfem.meshing.to_dolfinx import _pinch_groups
+    pm = _bow_tie(3)
+    pm.check()
+    label = _pinch_groups(pm.triangles)
+    at_pinch = np.any(pm.triangles == 15, axis=1)   # (1, 1) is row 3·4 + 3
+    assert at_pinch.sum() == 4                        # two triangles of each fan
+    assert np.unique(label[at_pinch]).size == 1 and np.all(label[~at_pinch] == -1)
+    assert np.all(_pinch_groups(pm.triangles[:18]) == -1)   # the first square alone: no pinch
+
+
+def test_pinch_vertex_stays_one_vertex():
+    """Under `mpirun -n 2` the default partitioner puts each square of a bow-tie on its own rank and DOLFINx
+    then owns the pinch vertex twice (7·7·2 − 1 points, one more vertex); the pinch-safe partitioner keeps
+    the pinch's fans on one rank: one vertex, one P1 dof per particle, the state gathered once per particle."""
+    from dolfinx import fem
+    from dolfinx import mesh as dmesh
+    from dolfinx_pfem.meshing.to_dolfinx import gather_p1, p1_dofs_to_particles, to_dolfinx_mesh
+    comm = MPI.COMM_WORLD
+    pm = _bow_tie()
+    if comm.size == 2:
+        default = to_dolfinx_mesh(comm, pm if comm.rank == 0 else None, partitioner=dmesh.create_cell_partitioner())
+        assert default.mesh.topology.index_map(0).size_global == pm.num_points + 1   # the failure guarded against
+    for ghost_mode in (dmesh.GhostMode.shared_facet, dmesh.GhostMode.none):
+        dm = to_dolfinx_mesh(comm, pm if comm.rank == 0 else None, ghost_mode=ghost_mode)
+        assert dm.mesh.topology.index_map(0).size_global == pm.num_points
+        assert comm.allreduce(dm.num_cells_owned, op=MPI.SUM) == pm.num_triangles
+        V = fem.FunctionSpace(dm.mesh, ("Lagrange", 1))
+        assert V.dofmap.index_map.size_global == pm.num_points
+        area = comm.allreduce(fem.assemble_scalar(fem.form(fem.Constant(dm.mesh, 1.0) * ufl.dx(domain=dm.mesh))),
+                              op=MPI.SUM)
+        assert area == pytest.approx(2.0, abs=1e-13)
+        u = fem.Function(V)
+        u.interpolate(lambda x: x[0] + 10 * x[1])
+        by_row = gather_p1(u, V, p1_dofs_to_particles(V, dm.node_particle), order=pm.particle_id)
+        if comm.rank == 0:
+            np.testing.assert_allclose(by_row[:, 0], pm.points[:, 0] + 10 * pm.points[:, 1], rtol=0, atol=1e-13)

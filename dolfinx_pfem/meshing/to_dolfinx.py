@@ -14,6 +14,12 @@ Facts this relies on (reference/dolfinx-0.5.2.md §0.7, §0.13, §3.5):
 - a **new** ``ufl.Mesh`` per ``create_mesh`` call (reusing one silently rebinds old forms).
 - facet tags: ``dolfinx.io.utils.distribute_entity_data`` (the wrapper, not ``dolfinx.io``'s raw
   C++ one) on pairs of *input rows*, then ``meshtags_from_entities`` (which sorts).
+- a vertex is shared between ranks only through a shared facet: where triangles meet at a vertex
+  only (a pinch) and the fans land on different ranks, each rank owns a copy, the fans are
+  decoupled and the particle is gathered twice (measured on a bow-tie, 7 points -> 8 vertices on
+  2 ranks). :func:`pinch_safe_partitioner` keeps such fans together.
+- the partitioner's result is one row per local cell, the owner first, then (ghosted modes) the
+  ranks owning its facet neighbours.
 """
 
 from __future__ import annotations
@@ -24,13 +30,17 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
 from dolfinx import cpp, fem
 from dolfinx import mesh as dmesh
 from dolfinx.io.utils import distribute_entity_data
 
 from .particles import ParticleMesh
 
-__all__ = ["DolfinxMesh", "to_dolfinx_mesh", "p1_dofs_to_particles", "gather_p1", "scatter_p1"]
+__all__ = ["DolfinxMesh", "to_dolfinx_mesh", "pinch_safe_partitioner", "p1_dofs_to_particles", "gather_p1",
+           "scatter_p1"]
 
 
 @dataclass
@@ -56,14 +66,86 @@ class DolfinxMesh:
         return int(self.mesh.topology.index_map(self.mesh.topology.dim).size_local)
 
 
+def _edges(cells: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The three edges of each triangle as sorted vertex pairs ``(3m, 2)`` and their triangle ``(3m,)``."""
+    edges = np.sort(np.concatenate([cells[:, [0, 1]], cells[:, [1, 2]], cells[:, [2, 0]]]), axis=1)
+    return edges, np.tile(np.arange(cells.shape[0]), 3)
+
+
+def _pinch_groups(cells: np.ndarray) -> np.ndarray:
+    """Per triangle, the label of its group of triangles that must share a rank, or -1.
+
+    A pinch is a vertex with more than two boundary edges (triangles meeting there at a point only);
+    every triangle at a pinch joins the pinch's group, and groups sharing a triangle merge.
+    """
+    n_vertices = int(cells.max()) + 1
+    edges, _ = _edges(cells)
+    _, inverse, counts = np.unique(edges[:, 0] * n_vertices + edges[:, 1], return_inverse=True, return_counts=True)
+    boundary = edges[counts[inverse] == 1]
+    pinch = np.bincount(boundary.reshape(-1), minlength=n_vertices) > 2
+    label = np.full(cells.shape[0], -1)
+    at_pinch = pinch[cells]
+    if not at_pinch.any():
+        return label
+    tri, corner = np.nonzero(at_pinch)
+    m = cells.shape[0]
+    graph = coo_matrix((np.ones(tri.size), (tri, m + cells[tri, corner])), shape=(m + n_vertices,) * 2)
+    _, component = connected_components(graph, directed=False)
+    touched = at_pinch.any(axis=1)
+    label[touched] = component[:m][touched]
+    return label
+
+
+def pinch_safe_partitioner(comm, nparts: int, tdim: int, cells, ghost_mode):
+    """DOLFINx's default cell partitioner, with all triangles at a pinch vertex sent to one rank.
+
+    A 0.5.2 partitioner ``f(comm, nparts, tdim, cells, ghost_mode) -> AdjacencyList_int32``. Each
+    pinch group goes to the rank most of its triangles were given; ghost ranks are then recomputed
+    as the owners of each triangle's facet neighbours. A pinch is seen only if its triangles are
+    on one process, as here, where rank 0 holds the whole mesh.
+    """
+    destinations = dmesh.create_cell_partitioner()(comm, nparts, tdim, cells, ghost_mode)
+    if nparts == 1 or cells.num_nodes == 0:
+        return destinations
+    triangles = np.asarray(cells.array, dtype=np.int64).reshape(-1, 3)
+    group = _pinch_groups(triangles)
+    owner = np.asarray(destinations.array)[np.asarray(destinations.offsets)[:-1]].copy()
+    grouped = np.flatnonzero(group >= 0)
+    if grouped.size == 0:
+        return destinations
+    groups, member = np.unique(group[grouped], return_inverse=True)
+    votes = np.zeros((groups.size, nparts), dtype=np.int64)
+    np.add.at(votes, (member, owner[grouped]), 1)
+    new_owner = owner.copy()
+    new_owner[grouped] = np.argmax(votes, axis=1)[member]
+    if np.array_equal(new_owner, owner):
+        return destinations
+    rows = [np.column_stack([np.arange(owner.size), new_owner])]
+    if ghost_mode != dmesh.GhostMode.none:
+        edges, triangle = _edges(triangles)
+        order = np.lexsort((edges[:, 1], edges[:, 0]))
+        edges, triangle = edges[order], triangle[order]
+        twin = np.flatnonzero(np.all(edges[1:] == edges[:-1], axis=1))
+        a, b = triangle[twin], triangle[twin + 1]
+        across = new_owner[a] != new_owner[b]
+        ghosts = np.unique(np.column_stack([np.concatenate([a[across], b[across]]),
+                                            np.concatenate([new_owner[b[across]], new_owner[a[across]]])]), axis=0)
+        rows.append(ghosts)
+    pairs = np.concatenate(rows)
+    pairs = pairs[np.lexsort((np.arange(pairs.shape[0]), pairs[:, 0]))]   # by triangle, the owner row first
+    offsets = np.concatenate([[0], np.cumsum(np.bincount(pairs[:, 0], minlength=owner.size))])
+    return cpp.graph.AdjacencyList_int32(np.ascontiguousarray(pairs[:, 1], dtype=np.int32),
+                                         np.ascontiguousarray(offsets, dtype=np.int32))
+
+
 def to_dolfinx_mesh(comm: MPI.Intracomm, particles: ParticleMesh | None, *,
                     ghost_mode: dmesh.GhostMode = dmesh.GhostMode.shared_facet,
-                    partitioner=None) -> DolfinxMesh:
+                    partitioner=pinch_safe_partitioner) -> DolfinxMesh:
     """Build the DOLFINx mesh of rank 0's ``particles`` (collective on ``comm``).
 
     Only rank 0's ``particles`` is read; the other ranks may pass ``None`` or anything, and pass
-    empty arrays to ``create_mesh``, which distributes with the default partitioner (or
-    ``partitioner``, a 0.5.2 ``f(comm, nparts, tdim, cells, ghost_mode)``).
+    empty arrays to ``create_mesh``, which distributes with ``partitioner`` (a 0.5.2
+    ``f(comm, nparts, tdim, cells, ghost_mode)``; by default :func:`pinch_safe_partitioner`).
     """
     root = comm.rank == 0
     if root:
@@ -79,10 +161,7 @@ def to_dolfinx_mesh(comm: MPI.Intracomm, particles: ParticleMesh | None, *,
     pid = comm.bcast(pid, root=0)   # input row -> particle id, needed wherever a node lands
 
     domain = ufl.Mesh(ufl.VectorElement("Lagrange", "triangle", 1))   # NEW object every call
-    if partitioner is None:
-        msh = dmesh.create_mesh(comm, cells, points, domain, ghost_mode=ghost_mode)
-    else:
-        msh = dmesh.create_mesh(comm, cells, points, domain, ghost_mode=ghost_mode, partitioner=partitioner)
+    msh = dmesh.create_mesh(comm, cells, points, domain, ghost_mode=ghost_mode, partitioner=partitioner)
 
     input_rows = np.asarray(msh.geometry.input_global_indices, dtype=np.int64)
     node_particle = pid[input_rows]
