@@ -2,7 +2,8 @@
 
 Exit status: 0 success, 2 bad input (:class:`~dolfinx_pfem.errors.ConfigError`, nothing
 left behind), 1 a run that failed numerically (:class:`~dolfinx_pfem.errors.SimulationError`,
-what was written is kept), 130 interrupted.
+what was written is kept), 130 interrupted. Under ``mpirun`` a failure on one rank aborts the whole job
+(``MPI_Abort``): the other ranks would otherwise wait in their next collective call for ever.
 
 Only ``run``, ``study`` and ``report`` import the scenes (and so DOLFINx and mpi4py); ``check``, ``cases`` and
 ``keys`` need nothing beyond the standard library and ``tomli_w``.
@@ -14,6 +15,7 @@ import argparse
 import os
 import shutil
 import sys
+import traceback
 from pathlib import Path
 from typing import Sequence
 
@@ -203,6 +205,23 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parallel_world():
+    """``MPI.COMM_WORLD`` if this is one rank of several (mpi4py already imported by a scene), else None."""
+    mpi = sys.modules.get("mpi4py.MPI")
+    if mpi is None or not mpi.Is_initialized() or mpi.Is_finalized() or mpi.COMM_WORLD.size == 1:
+        return None
+    return mpi.COMM_WORLD
+
+
+def _abort_other_ranks(status: int) -> None:
+    """In a parallel run, end every rank with ``status`` (``MPI_Abort``); a no-op in one process."""
+    world = _parallel_world()
+    if world is not None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        world.Abort(status)
+
+
 COMMANDS = {"run": cmd_run, "study": cmd_study, "report": cmd_report, "check": cmd_check, "cases": cmd_cases, "keys": cmd_keys}
 
 
@@ -219,6 +238,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except SimulationError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        _abort_other_ranks(1)
         return 1
     except KeyboardInterrupt:
         if _env_rank() == 0:
@@ -230,6 +250,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         except OSError:
             pass
         return 0
+    except Exception:
+        if _parallel_world() is not None:   # a bug: show it, then take the other ranks down with this one
+            traceback.print_exc()
+            _abort_other_ranks(1)
+        raise
 
 
 if __name__ == "__main__":  # pragma: no cover

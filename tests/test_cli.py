@@ -6,6 +6,7 @@ run-path tests (cleanup, exit codes) call `cli.main` in-process with a stand-in 
 """
 
 import os
+import shutil
 import subprocess
 import sys
 import types
@@ -246,3 +247,38 @@ def test_keyboard_interrupt_exit_130(tmp_path, case_file, fake_scenes):
 
     fake_scenes.behaviour = behaviour
     assert cli.main(["run", str(case_file(SILO)), "--out", str(tmp_path / "res")]) == 130
+
+
+ONE_RANK_FAILS = """
+import sys, types
+from mpi4py import MPI
+import dolfinx_pfem
+from dolfinx_pfem import cli
+from dolfinx_pfem.errors import SimulationError
+
+def run(case, outdir):
+    if MPI.COMM_WORLD.rank == 0:
+        raise {error}("gathered 3 rows for 2 entities")
+    MPI.COMM_WORLD.barrier()   # rank 1 waits here for ever unless the job is aborted
+
+scenes = types.ModuleType("dolfinx_pfem.scenes")
+scenes.validate, scenes.run = (lambda case: None), run
+sys.modules["dolfinx_pfem.scenes"] = dolfinx_pfem.scenes = scenes
+sys.exit(cli.main(["run", sys.argv[1], "--out", sys.argv[2] + str(MPI.COMM_WORLD.rank)]))
+"""
+
+
+@pytest.mark.parametrize("error", ["SimulationError", "RuntimeError"])
+def test_failure_on_one_rank_ends_the_parallel_job(tmp_path, case_file, error):
+    """A rank that fails alone (a diagnosis or a bug) takes the others down instead of leaving them waiting."""
+    mpirun = shutil.which("mpirun")
+    if mpirun is None:
+        pytest.skip("no mpirun")
+    script = tmp_path / "fails.py"
+    script.write_text(ONE_RANK_FAILS.format(error=error))
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    cmd = [mpirun, "-n", "2"] + (["--oversubscribe"] if (os.cpu_count() or 1) < 2 else [])
+    proc = subprocess.run(cmd + [sys.executable, str(script), str(case_file(SILO)), str(tmp_path / "res")],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0
+    assert "gathered 3 rows for 2 entities" in proc.stderr
