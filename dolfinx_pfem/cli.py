@@ -1,11 +1,11 @@
-"""Command line: ``dolfinx-pfem run | study | report | check | cases | keys``.
+"""Command line: ``dolfinx-pfem run | resume | study | report | check | cases | keys``.
 
 Exit status: 0 success, 2 bad input (:class:`~dolfinx_pfem.errors.ConfigError`, nothing
 left behind), 1 a run that failed numerically (:class:`~dolfinx_pfem.errors.SimulationError`,
 what was written is kept), 130 interrupted. Under ``mpirun`` a failure on one rank aborts the whole job
 (``MPI_Abort``): the other ranks would otherwise wait in their next collective call for ever.
 
-Only ``run``, ``study`` and ``report`` import the scenes (and so DOLFINx and mpi4py); ``check``, ``cases`` and
+Only ``run``, ``resume``, ``study`` and ``report`` import the scenes (and so DOLFINx and mpi4py); ``check``, ``cases`` and
 ``keys`` need nothing beyond the standard library and ``tomli_w``.
 """
 
@@ -51,6 +51,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", type=Path, default=None,
                    help="output directory (default: results/<case name>)")
     _add_set(p)
+
+    p = sub.add_parser("resume", help="continue an interrupted silo run from its checkpoint",
+                       description="Continue the run in DIR from DIR/checkpoint.pkl (written at a remesh every "
+                                   "[output] checkpoint_minutes) with DIR/case.toml, on any number of ranks; the "
+                                   "run's tables continue from the checkpoint's time and its figures and summary are "
+                                   "written at the end as for `run`.")
+    p.add_argument("rundir", metavar="DIR", type=Path, help="the interrupted run's directory (written by `run`)")
 
     p = sub.add_parser("check", help="validate a case without running it")
     p.add_argument("case", metavar="CASE", help="built-in case name or path to a .toml file")
@@ -181,6 +188,28 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_resume(args: argparse.Namespace) -> int:
+    from dolfinx_pfem.config import load_case
+
+    case_file = args.rundir / "case.toml"
+    if not case_file.is_file():
+        raise ConfigError(f"{str(args.rundir)!r}: not a run directory (no case.toml)")
+    case = load_case(case_file)
+
+    from mpi4py import MPI  # lazily, as for `run`
+
+    from dolfinx_pfem import scenes
+
+    scenes.validate(case)
+    summary = scenes.resume(case, args.rundir)
+    MPI.COMM_WORLD.Barrier()
+    if MPI.COMM_WORLD.rank == 0:
+        print(f"results: {args.rundir}/ (resumed at t = {summary['resumed_from_s'][-1]:.6g} s)")
+        if summary.get("figures"):
+            print(f"figures: {summary['figures']}")
+    return 0
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     from dolfinx_pfem.studies import parse_values, plan, run_study
 
@@ -222,7 +251,7 @@ def _abort_other_ranks(status: int) -> None:
         world.Abort(status)
 
 
-COMMANDS = {"run": cmd_run, "study": cmd_study, "report": cmd_report, "check": cmd_check, "cases": cmd_cases, "keys": cmd_keys}
+COMMANDS = {"run": cmd_run, "resume": cmd_resume, "study": cmd_study, "report": cmd_report, "check": cmd_check, "cases": cmd_cases, "keys": cmd_keys}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -27,11 +28,22 @@ class FieldWriter:
     ``fields.pvd``: velocity (m/s, nodal), the cellwise stress components (Pa) and plastic factor α
     (1 elastic → 0 fully plastic). ``pressure.pvd``: the nodal mean stress p (Pa, negative in
     compression). Two series because DOLFINx 0.5.2 writes point-wise fields of one element per call.
+
+    A run resumed from a checkpoint is segment ``k`` ≥ 1: its snapshots are files ``fields-r{k}…`` (DOLFINx numbers
+    each series from 0), `snapshots` are the earlier segments' ``{series: [(time, .pvtu name)]}`` up to the
+    checkpoint, and ``fields.pvd``/``pressure.pvd`` list them all in time order at `close`.
     """
 
-    def __init__(self, comm, outdir: Path):
-        self.file = VTKFile(comm, str(outdir / "fields.pvd"), "w")
-        self.pressure_file = VTKFile(comm, str(outdir / "pressure.pvd"), "w")
+    SERIES = ("fields", "pressure")
+
+    def __init__(self, comm, outdir: Path, snapshots: dict | None = None, segment: int = 0):
+        self.comm, self.outdir = comm, Path(outdir)
+        base = "" if segment == 0 else f"-r{segment}"
+        self.names = {series: f"{series}{base}" for series in self.SERIES}
+        self.snapshots = {series: list((snapshots or {}).get(series, [])) for series in self.SERIES}
+        self.counts = {series: 0 for series in self.SERIES}
+        self.files = {series: VTKFile(comm, str(self.outdir / f"{name}.pvd"), "w") for series, name in
+                      self.names.items()}
 
     def write(self, step, time: float):
         velocity = step.old.sub(0).collapse()
@@ -46,24 +58,73 @@ class FieldWriter:
             component = fem.Function(step.S, name=name)
             component.x.array[:] = stress[:, i]
             components.append(component)
-        self.file.write_function([velocity, *components, step.plastic_factor], time)
-        self.pressure_file.write_function(pressure, time)
+        self.files["fields"].write_function([velocity, *components, step.plastic_factor], time)
+        self.files["pressure"].write_function(pressure, time)
+        for series in self.SERIES:   # DOLFINx's naming: the series' stem, then the snapshot's number in 6 digits
+            self.snapshots[series].append((float(time), f"{self.names[series]}{self.counts[series]:06d}.pvtu"))
+            self.counts[series] += 1
 
     def close(self):
-        self.file.close()
-        self.pressure_file.close()
+        for handle in self.files.values():
+            handle.close()
+        if self.comm.rank == 0:
+            for series, entries in self.snapshots.items():
+                if self.names[series] != series:    # a resumed segment's own index: superseded by the whole one
+                    (self.outdir / f"{self.names[series]}.pvd").unlink(missing_ok=True)
+                write_collection(self.outdir / f"{series}.pvd", entries)
+
+
+def write_collection(path: Path, entries: list[tuple[float, str]]) -> None:
+    """A ParaView ``.pvd`` collection of ``(time s, file)`` snapshots (read back by `silo_report.snapshot_files`)."""
+    lines = ['<?xml version="1.0"?>', '<VTKFile type="Collection" version="1.0">', "  <Collection>"]
+    lines += [f'    <DataSet timestep="{time!r}" part="0" file="{name}" />' for time, name in entries]
+    lines += ["  </Collection>", "</VTKFile>", ""]
+    Path(path).write_text("\n".join(lines))
+
+
+def remove_snapshots_except(outdir: Path, keep: dict) -> None:
+    """Delete the ``.pvtu`` snapshots of the field series (and their pieces) not listed in `keep`
+    (``{series: [(time, .pvtu name)]}``): those an interrupted run wrote after its checkpoint."""
+    import re
+
+    outdir = Path(outdir)
+    for series in FieldWriter.SERIES:
+        listed = {name for _, name in keep.get(series, [])}
+        for snapshot in outdir.glob(f"{series}*.pvtu"):
+            if snapshot.name in listed:
+                continue
+            for piece in set(re.findall(r'<Piece Source="([^"]+)"', snapshot.read_text())):
+                (outdir / piece).unlink(missing_ok=True)
+            snapshot.unlink()
 
 
 class TableWriter:
-    """A CSV file written row by row on rank 0 (other ranks hold a no-op writer)."""
+    """A CSV file written row by row on rank 0 (other ranks hold a no-op writer).
 
-    def __init__(self, comm, path: Path, columns: list[str]):
+    With `keep_until` (s), a resumed run's table: the rows of the existing file up to that time (its first column
+    is the time) are kept, the later ones (written after the checkpoint) dropped, and new rows appended.
+    """
+
+    def __init__(self, comm, path: Path, columns: list[str], keep_until: float | None = None):
         self.columns = columns
-        self.handle = open(path, "w", newline="") if comm.rank == 0 else None
-        if self.handle:
-            self.writer = csv.writer(self.handle)
-            self.writer.writerow(columns)
-            self.handle.flush()
+        self.handle = None
+        if comm.rank != 0:
+            return
+        kept = []
+        if keep_until is not None:
+            if columns[0] != "time_s":
+                raise ValueError(f"{path}: a resumed table needs time_s first, not {columns[0]!r}")
+            with open(path, newline="") as handle:
+                rows = list(csv.reader(handle))
+            if rows and rows[0] != columns:
+                raise ValueError(f"{path}: columns {rows[0]} are not {columns}")
+            # Times are written to 9 digits: a row at the checkpoint's time may read a little later.
+            kept = [row for row in rows[1:] if float(row[0]) <= keep_until * (1.0 + 1e-8)]
+        self.handle = open(path, "w", newline="")
+        self.writer = csv.writer(self.handle)
+        self.writer.writerow(columns)
+        self.writer.writerows(kept)
+        self.handle.flush()
 
     def write(self, row: dict):
         if self.handle:

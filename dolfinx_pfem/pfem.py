@@ -158,6 +158,37 @@ class PfemDomain:
         self.next_id = None
         self.tracer_cells = np.empty(0, dtype=np.int64)     # rank 0: triangle row per tracer (−1: left)
         self.tracer_bary = np.empty((0, 3))
+        self.loaded_state = None    # rank 0: the particle state the last remesh loaded into `step` (a checkpoint's)
+
+    @classmethod
+    def resume(cls, comm: MPI.Intracomm, books: dict | None, build_step: Callable[[DolfinxMesh], MixedStep],
+               settings: RemeshSettings, axisymmetric: bool = False) -> "PfemDomain":
+        """The domain a remesh left, rebuilt from its `books` (rank 0's, as `books()` gave them; collective): the
+        mesh, step and state are made the way `remesh` makes them, so the steps that follow are the same."""
+        state = books["state"] if comm.rank == 0 else None
+        domain = cls(comm, state.mesh if comm.rank == 0 else None, build_step, settings, axisymmetric)
+        load_state(domain.step, domain.bundle, state)
+        shared = comm.bcast({key: books[key] for key in ("ledger", "next_id", "reports", "timings",
+                                                         "retired_step_timings")} if comm.rank == 0 else None, root=0)
+        domain.ledger, domain.next_id = shared["ledger"], shared["next_id"]
+        domain.reports, domain.timings = shared["reports"], shared["timings"]
+        domain.retired_step_timings = shared["retired_step_timings"]
+        if comm.rank == 0:
+            domain.tracer_cells, domain.tracer_bary = books["tracer_cells"], books["tracer_bary"]
+            domain.loaded_state = state
+        return domain
+
+    def books(self) -> dict | None:
+        """Everything `resume` needs, right after a remesh (rank 0; None elsewhere; collective): the loaded
+        particle state, the volume ledger, the next particle id, the tracers, the remesh reports and timings."""
+        step_timings = self.step_timings()
+        if self.comm.rank != 0:
+            return None
+        if self.loaded_state is None or self.steps_since_remesh:
+            raise RuntimeError("books are kept right after a remesh only")
+        return {"state": self.loaded_state, "ledger": self.ledger, "next_id": self.next_id,
+                "tracer_cells": self.tracer_cells.copy(), "tracer_bary": self.tracer_bary.copy(),
+                "reports": self.reports, "timings": self.timings, "retired_step_timings": step_timings}
 
     # ---------------------------------------------------------------- tracers
     def add_tracers(self, points: np.ndarray) -> None:
@@ -276,6 +307,7 @@ class PfemDomain:
         self.step = self.build_step(self.bundle)
         t5 = clock()
         load_state(self.step, self.bundle, new_state)
+        self.loaded_state = new_state
         phases.update(distribute=t4 - t3, build=t5 - t4, load=clock() - t5)
         phases["total"] = clock() - t0
         self.timings.append(self.comm.bcast(phases, root=0))

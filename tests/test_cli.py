@@ -282,3 +282,23 @@ def test_failure_on_one_rank_ends_the_parallel_job(tmp_path, case_file, error):
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0
     assert "gathered 3 rows for 2 entities" in proc.stderr
+
+
+def test_resume_needs_a_run_directory_with_a_checkpoint(tmp_path, case_file):
+    """`resume DIR` refuses, with exit 2 and one line naming what is missing, a directory without case.toml, a silo
+    run without a checkpoint (finished, or stopped before its first), a corrupt checkpoint, and a mill run."""
+    missing = run_cli("resume", tmp_path / "nothing", cwd=tmp_path)
+    assert missing.returncode == 2 and "no case.toml" in missing.stderr
+    silo = tmp_path / "silo"
+    silo.mkdir()
+    (silo / "case.toml").write_text(SILO)
+    none = run_cli("resume", silo, cwd=tmp_path)
+    assert none.returncode == 2 and "no checkpoint" in none.stderr and "Traceback" not in none.stderr
+    (silo / "checkpoint.pkl").write_bytes(b"not a pickle")
+    corrupt = run_cli("resume", silo, cwd=tmp_path)
+    assert corrupt.returncode == 2 and "cannot be read" in corrupt.stderr
+    mill = tmp_path / "mill"
+    mill.mkdir()
+    (mill / "case.toml").write_text(MILL)
+    refused = run_cli("resume", mill, cwd=tmp_path)
+    assert refused.returncode == 2 and "writes no checkpoints" in refused.stderr

@@ -8,6 +8,7 @@ the lateral pressure ratio K read from the fill's own stresses. Runs serially an
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -72,32 +73,43 @@ def test_frictionless_fill_on_a_smooth_wall_is_hydrostatic(tmp_path_factory):
     assert confinement["max_velocity_m_s"] < 0.01, "at rest"
 
 
-def test_tiny_silo_discharges_through_the_outlet(shared_tmp):
+# 0.24 m outlet with 0.04 m cells (3 across its radius): with 2 across, a b1 = 1 fill arches over it and stops.
+DISCHARGE = TINY + ["silo.outlet_diameter=0.24", "mesh.fine_size=0.04", "time.end=0.6"]
+
+
+@pytest.fixture(scope="module")
+def discharge(tmp_path_factory):
+    """The tiny silo's discharge, run once: (case, run directory, summary)."""
+    comm = MPI.COMM_WORLD
+    outdir = Path(comm.bcast(str(tmp_path_factory.mktemp("discharge")) if comm.rank == 0 else None, root=0))
+    case = load_case("silo-quick", DISCHARGE)
+    return case, outdir, scenes.run(case, outdir)
+
+
+def test_tiny_silo_discharges_through_the_outlet(discharge):
     """The gate opens at 0.3 s and the fill flows out for 0.3 s with remeshing and the outlet sink: material
     leaves, remaining + discharged + the material's own volume change = initial (the ledger; remeshing itself
     changes the volume by < 1e-4, measured 2e-6 where the flow at the outlet folds the boundary), and the volume
     change stays below 1 %."""
-    # 0.24 m outlet with 0.04 m cells (3 across its radius): with 2 across, a b1 = 1 fill arches over it and stops.
-    case = load_case("silo-quick", TINY + ["silo.outlet_diameter=0.24", "mesh.fine_size=0.04", "time.end=0.6"])
-    summary = scenes.run(case, shared_tmp)
+    case, outdir, summary = discharge
     for name in ("discharge.png", "max_velocity.png", "wall_pressure_discharge.png", "markers.png",
                  "marker_trajectories.png", "velocity_fields.png", "silo_3d.png"):
-        assert name in summary["figures"] and (shared_tmp / name).exists(), name
-    assert (shared_tmp / "markers.csv").exists()
+        assert name in summary["figures"] and (outdir / name).exists(), name
+    assert (outdir / "markers.csv").exists()
     # The last field snapshot, read back with every rank's piece joined, is the mesh of the last output time.
-    vertices, triangles, _ = silo_report.read_snapshot(silo_report.snapshot_files(shared_tmp)[-1])
-    assert len(vertices) == int(silo_report.read_table(shared_tmp / "timeseries.csv")["nodes"][-1])
+    vertices, triangles, _ = silo_report.read_snapshot(silo_report.snapshot_files(outdir)[-1])
+    assert len(vertices) == int(silo_report.read_table(outdir / "timeseries.csv")["nodes"][-1])
     assert len(np.unique(np.sort(triangles, axis=1), axis=0)) == len(triangles)
     fractions = summary["stagnant_fraction"]
     assert len(fractions) == case.output.markers and all(0.0 <= f <= 1.0 for f in fractions)
     assert summary["flow_pattern"] in ("funnel flow", "mass flow")
     # `dolfinx-pfem report DIR` recomputes the same results from the files alone.
     if MPI.COMM_WORLD.rank == 0:
-        written = json.loads((shared_tmp / "summary.json").read_text())
+        written = json.loads((outdir / "summary.json").read_text())
         del written["stagnant_fraction"]
-        (shared_tmp / "summary.json").write_text(json.dumps(written))
-        (shared_tmp / "case.toml").write_text(case_to_toml(case))        # as `dolfinx-pfem run` writes it
-        again = silo_report.rereport(shared_tmp)
+        (outdir / "summary.json").write_text(json.dumps(written))
+        (outdir / "case.toml").write_text(case_to_toml(case))        # as `dolfinx-pfem run` writes it
+        again = silo_report.rereport(outdir)
         assert again["stagnant_fraction"] == pytest.approx(fractions)
         assert again["bottom_wall_pressure_rise_rel"] == pytest.approx(summary["bottom_wall_pressure_rise_rel"])
     MPI.COMM_WORLD.Barrier()
@@ -111,6 +123,56 @@ def test_tiny_silo_discharges_through_the_outlet(shared_tmp):
     assert abs(summary["volume_change_rel"]) < 0.01
     assert summary["confinement"]["time_s"] == pytest.approx(0.3)
     assert summary["max_penetration_m"] < 4e-4, "1 % of the 4 cm outlet cells (measured 4e-5 m)"
+
+
+def test_interrupted_discharge_resumes_to_the_same_results(discharge, shared_tmp, monkeypatch):
+    """The tiny discharge checkpointed once at a remesh after 0.32 s, interrupted at 0.47 s and resumed: the rows
+    written after the checkpoint (at 0.4 s) are dropped, and the continued run writes the uninterrupted run's
+    tables (every digit written) and results (1e-9: the summaries' reductions may differ in the last bit with the
+    memory layout), its field index lists one snapshot per output time, and the finished run leaves no checkpoint."""
+    from dolfinx_pfem import checkpoint, progress
+    from dolfinx_pfem.scenes import silo
+
+    reference_case, reference_dir, reference = discharge
+    case = load_case("silo-quick", DISCHARGE + ["output.figures=false", "output.checkpoint_minutes=1e-9"])
+    written = []
+
+    def once_after(comm, outdir, case_text, payload):
+        if not written and comm.bcast(payload["loop"]["time_s"] if comm.rank == 0 else None, root=0) > 0.32:
+            checkpoint.write_checkpoint(comm, outdir, case_text, payload)
+            written.append(True)
+
+    def interrupt_late(self, t, dt, nodes, value):
+        if t > 0.47:
+            raise KeyboardInterrupt
+
+    if MPI.COMM_WORLD.rank == 0:
+        (shared_tmp / "case.toml").write_text(case_to_toml(case))
+    with monkeypatch.context() as patch:
+        patch.setattr(silo, "write_checkpoint", once_after)
+        patch.setattr(progress.Progress, "update", interrupt_late)
+        with pytest.raises(KeyboardInterrupt):
+            scenes.run(case, shared_tmp)
+    assert written and (shared_tmp / checkpoint.NAME).is_file()
+    assert silo_report.read_table(shared_tmp / "timeseries.csv")["time_s"][-1] == pytest.approx(0.4)
+
+    summary = scenes.resume(load_case(shared_tmp / "case.toml"), shared_tmp)
+    (resumed_at,) = summary["resumed_from_s"]
+    assert 0.32 < resumed_at < 0.35
+    times = silo_report.read_table(shared_tmp / "timeseries.csv")["time_s"]
+    assert np.all(np.diff(times) > 0), "no row twice"
+    if MPI.COMM_WORLD.rank == 0:
+        reference_rows = (reference_dir / "timeseries.csv").read_text().splitlines()
+        rows = (shared_tmp / "timeseries.csv").read_text().splitlines()
+        assert rows == reference_rows
+        for table in ("wall_pressure.csv", "markers.csv"):
+            assert (shared_tmp / table).read_text() == (reference_dir / table).read_text(), table
+        assert len(silo_report.snapshot_files(shared_tmp)) == len(rows) - 1
+    for key in ("steps", "remeshes", "nodes"):
+        assert summary[key] == reference[key], key
+    for key in ("discharged_volume_m3", "volume_flow_rate_m3_s", "volume_change_rel", "max_velocity_m_s"):
+        assert summary[key] == pytest.approx(reference[key], rel=1e-9, abs=1e-15, nan_ok=True), key
+    assert not (shared_tmp / checkpoint.NAME).exists()
 
 
 @pytest.mark.serial

@@ -1,4 +1,5 @@
-"""Scene drivers: each module exposes `run(case, outdir) -> summary dict` and may expose `validate(case)`.
+"""Scene drivers: each module exposes `run(case, outdir) -> summary dict` and may expose `validate(case)` and
+`resume(case, outdir)` (continue an interrupted run from its checkpoint).
 
 The CLI and the tests call the same two functions, so a test on a tiny case exercises exactly
 what a user runs (the scikit-fem pattern).
@@ -32,3 +33,11 @@ def validate(case) -> None:
 def run(case, outdir: Path) -> dict:
     """Run the case's scene into `outdir`; returns its summary."""
     return _driver(case).run(case, Path(outdir))
+
+
+def resume(case, outdir: Path) -> dict:
+    """Continue the interrupted run in `outdir` (whose case.toml is `case`) from its checkpoint."""
+    driver = _driver(case)
+    if not hasattr(driver, "resume"):
+        raise ConfigError(f"[case] scene = {case.scene!r}: this scene writes no checkpoints to resume from")
+    return driver.resume(case, Path(outdir))

@@ -18,6 +18,9 @@ Then the gate opens and the fill discharges through the outlet, remeshed by PFEM
 below the outlet leaves through a sink, tracked by the volume ledger. Passive markers on horizontal
 levels show the flow pattern; `silo_report` turns the run's files into the discharge results
 (stagnant fraction per level, the bottom pressure rise) and the flow-pattern figures.
+
+A long run writes a checkpoint at a remesh every `[output] checkpoint_minutes` of wall time; `resume` continues
+an interrupted run from it, appending to the same files.
 """
 
 from __future__ import annotations
@@ -29,8 +32,10 @@ import numpy as np
 from mpi4py import MPI
 
 from dolfinx_pfem import plots
-from dolfinx_pfem.config import Case
-from dolfinx_pfem.io import FieldWriter, TableWriter, write_summary
+from dolfinx_pfem.checkpoint import read_checkpoint, remove_checkpoint, write_checkpoint
+from dolfinx_pfem.config import Case, case_to_toml
+from dolfinx_pfem.errors import ConfigError
+from dolfinx_pfem.io import FieldWriter, TableWriter, remove_snapshots_except, write_summary
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.remesh import Box, SizeField
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
@@ -48,10 +53,32 @@ MARKER_COLUMNS = ["time_s", "discharged_volume_m3", "level", "index", "x_m", "y_
 MARKERS_PER_LEVEL = 41
 
 
-def run(case: Case, outdir: Path) -> dict:
-    """Fill the silo, let it settle behind the closed gate, open the gate and discharge; returns the summary."""
+def resume(case: Case, outdir: Path) -> dict:
+    """Continue the interrupted run in `outdir` from its checkpoint (`case` is its case.toml); returns the summary.
+
+    Raises ConfigError when there is no usable checkpoint for this case (nothing is changed then).
+    """
+    comm = MPI.COMM_WORLD
+    error, checkpoint = None, None
+    if comm.rank == 0:
+        try:
+            checkpoint = read_checkpoint(outdir, case_to_toml(case))
+        except ConfigError as exc:
+            error = exc
+    error = comm.bcast(error, root=0)
+    if error is not None:
+        raise error
+    return run(case, outdir, checkpoint=checkpoint)
+
+
+def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
+    """Fill the silo, let it settle behind the closed gate, open the gate and discharge; returns the summary.
+
+    With `checkpoint` (rank 0's payload of `resume`), continue from it instead of starting.
+    """
     comm = MPI.COMM_WORLD
     wall_clock = time.perf_counter()
+    resumed = comm.bcast(checkpoint is not None, root=0)
     silo, mcfg = case.silo, case.material
     axisymmetric = case.model == "axisymmetric"
     radius, height = 0.5 * silo.diameter, silo.fill_height
@@ -68,23 +95,40 @@ def run(case: Case, outdir: Path) -> dict:
     sink_level = -0.5 * silo.outlet_diameter
     size_field = SizeField.silo(outlet_radius, case.mesh.size, case.mesh.fine_size)
     settings = RemeshSettings.from_case(case.mesh, size_field, sinks=(Box(ymax=sink_level),))
-    particles = initial.silo_fill(radius, height, outlet_radius, case.mesh.size, case.mesh.fine_size, comm=comm)
-    domain = PfemDomain(comm, particles, build, settings, axisymmetric=axisymmetric)
-    volume0 = domain.ledger.initial
     levels = marker_levels(case)
-    domain.add_tracers(np.array([[r, z] for z in levels for r in np.linspace(0.0, radius, MARKERS_PER_LEVEL)])
-                       if comm.rank == 0 else None)
+    if resumed:
+        domain = PfemDomain.resume(comm, checkpoint["books"] if comm.rank == 0 else None, build, settings,
+                                   axisymmetric=axisymmetric)
+        loop = comm.bcast(checkpoint["loop"] if comm.rank == 0 else None, root=0)
+    else:
+        particles = initial.silo_fill(radius, height, outlet_radius, case.mesh.size, case.mesh.fine_size, comm=comm)
+        domain = PfemDomain(comm, particles, build, settings, axisymmetric=axisymmetric)
+        domain.add_tracers(np.array([[r, z] for z in levels for r in np.linspace(0.0, radius, MARKERS_PER_LEVEL)])
+                           if comm.rank == 0 else None)
+        loop = {"time_s": 0.0, "steps": 0, "proposed_dt_s": case.time.dt, "next_output_s": case.output.every,
+                "confinement": None, "history": [], "wall_time_s": 0.0, "resumed_from_s": []}
+    volume0 = domain.ledger.initial
 
     end = case.time.end
     control = TimeControl(dt=case.time.dt, min_dt=case.time.min_dt, max_dt=case.time.max_dt,
                           adaptive=case.time.adaptive, travel_limit=case.time.travel_limit)
-    fields = FieldWriter(comm, outdir) if case.output.fields else None
-    series = TableWriter(comm, outdir / "timeseries.csv", TIMESERIES_COLUMNS)
-    wall_table = TableWriter(comm, outdir / "wall_pressure.csv", WALL_PRESSURE_COLUMNS)
-    marker_table = TableWriter(comm, outdir / "markers.csv", MARKER_COLUMNS)
-    history = []
-    profiles = []
-    confinement = None
+    keep_until = loop["time_s"] if resumed else None
+    segment = len(loop["resumed_from_s"]) + resumed
+    snapshots = checkpoint["fields"] if resumed and comm.rank == 0 else None
+    if resumed and comm.rank == 0:
+        remove_snapshots_except(outdir, snapshots)
+    comm.Barrier()
+    fields = FieldWriter(comm, outdir, snapshots, segment) if case.output.fields else None
+    series = TableWriter(comm, outdir / "timeseries.csv", TIMESERIES_COLUMNS, keep_until)
+    wall_table = TableWriter(comm, outdir / "wall_pressure.csv", WALL_PRESSURE_COLUMNS, keep_until)
+    marker_table = TableWriter(comm, outdir / "markers.csv", MARKER_COLUMNS, keep_until)
+    history = loop["history"]
+    profiles = checkpoint["profiles"] if resumed and comm.rank == 0 else []
+    confinement = loop["confinement"]
+    resumed_from = loop["resumed_from_s"] + ([loop["time_s"]] if resumed else [])
+    case_text = case_to_toml(case)
+    checkpoint_interval = 60.0 * case.output.checkpoint_minutes
+    last_checkpoint = time.perf_counter()
 
     def gravity_at(t):
         return case.gravity * (min(1.0, t / silo.fill_time) if silo.fill_time > 0 else 1.0)
@@ -119,9 +163,9 @@ def run(case: Case, outdir: Path) -> dict:
         if fields:
             fields.write(step, t)
 
-    t, steps = 0.0, 0
-    proposed = case.time.dt      # the step the controller wants; output times may clip the one taken
-    next_output = case.output.every
+    t, steps = loop["time_s"], loop["steps"]
+    proposed = loop["proposed_dt_s"]     # the step the controller wants; output times may clip the one taken
+    next_output = loop["next_output_s"]
     stopped_because = f"[time] end = {end} s reached"
     with Progress(comm, end, headline="discharged m³") as progress:
         while t < end * (1.0 - 1e-12):
@@ -142,7 +186,8 @@ def run(case: Case, outdir: Path) -> dict:
                 record(t, dt)
             if t >= next_output * (1.0 - 1e-9):
                 next_output += case.output.every
-            if domain.due():
+            remeshed = domain.due()
+            if remeshed:
                 domain.remesh()
             discharged = domain.ledger.sinks
             progress.update(t, dt, domain.step.node_count(), discharged)
@@ -150,6 +195,15 @@ def run(case: Case, outdir: Path) -> dict:
                 stopped_because = f"[silo] discharge_volume = {silo.discharge_volume} m³ has left"
                 break
             proposed = control.next_dt(domain.step, dt if dt < clipped else proposed)
+            if remeshed and checkpoint_interval > 0 and time.perf_counter() - last_checkpoint >= checkpoint_interval:
+                books = domain.books()
+                now = {"time_s": t, "steps": steps, "proposed_dt_s": proposed, "next_output_s": next_output,
+                       "confinement": confinement, "history": history, "resumed_from_s": resumed_from,
+                       "wall_time_s": loop["wall_time_s"] + time.perf_counter() - wall_clock}
+                write_checkpoint(comm, outdir, case_text,
+                                 {"books": books, "loop": now, "profiles": profiles,
+                                  "fields": fields.snapshots if fields else {}} if comm.rank == 0 else None)
+                last_checkpoint = time.perf_counter()
     if fields:
         fields.close()
     series.close()
@@ -164,7 +218,8 @@ def run(case: Case, outdir: Path) -> dict:
     if confinement is not None:
         summary.update(comm.bcast(silo_report.discharge_report(outdir, case) if comm.rank == 0 else None, root=0))
     summary["not_modelled"] = []
-    summary["wall_time_s"] = time.perf_counter() - wall_clock
+    summary["wall_time_s"] = loop["wall_time_s"] + time.perf_counter() - wall_clock
+    summary["resumed_from_s"] = resumed_from
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     figures = []
     if case.output.figures and confinement is not None:
@@ -177,6 +232,7 @@ def run(case: Case, outdir: Path) -> dict:
         figures = comm.bcast(figures, root=0)
     summary["figures"] = figures
     write_summary(comm, outdir / "summary.json", summary)
+    remove_checkpoint(comm, outdir)
     step.destroy()
     return summary
 

@@ -15,6 +15,7 @@ moves (mass flow), 1 = none of it does.
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 
 import numpy as np
@@ -121,8 +122,13 @@ def bottom_pressure_rise(wall_table: dict[str, np.ndarray], opening_time: float,
 
 
 def snapshot_files(outdir: Path) -> list[Path]:
-    """The VTK field snapshots of a run in output order (one per row of timeseries.csv)."""
-    return sorted(outdir.glob("fields[0-9]*.pvtu"))
+    """The VTK field snapshots of a run in output order (one per row of timeseries.csv): those `fields.pvd` lists
+    (a resumed run's continue in other files), else, while a run is still going, its ``fields*.pvtu``."""
+    index = Path(outdir) / "fields.pvd"
+    if index.is_file():
+        listed = re.findall(r'<DataSet [^>]*file="([^"]+)"', index.read_text())
+        return [Path(outdir) / name for name in dict.fromkeys(listed)]
+    return sorted(Path(outdir).glob("fields[0-9]*.pvtu"))
 
 
 def read_snapshot(path: Path):
@@ -131,8 +137,6 @@ def read_snapshot(path: Path):
     DOLFINx 0.5.2 lists each piece once per written function in the .pvtu, and pieces carry ghost cells:
     each distinct piece is read once, ghost cells dropped and the nodes shared between pieces merged.
     """
-    import re
-
     import pyvista
 
     pieces = dict.fromkeys(re.findall(r'<Piece Source="([^"]+)"', Path(path).read_text()))
