@@ -261,7 +261,8 @@ class PfemDomain:
         self.steps_since_remesh += 1
 
     def remesh(self) -> RemeshReport:
-        """One PFEM remesh; replaces `self.step` and `self.bundle`; returns the report (on every rank).
+        """One PFEM remesh; replaces `self.step` and `self.bundle`; returns the report (on every rank; its scalars,
+        without the pass's per-node maps).
 
         Wall-clock seconds per phase (gather, remesh, transfer, distribute, build, load) are appended to
         `self.timings`; the geometric remesh's own split is in the report's `timings`.
@@ -290,6 +291,9 @@ class PfemDomain:
                            state.cells, CELL_FIELDS)
             phases["remesh"], phases["transfer"] = t2 - t1, clock() - t2
             new_state = ParticleState(mesh=new_mesh, nodal=nodal, cells=cells, dt_old=state.dt_old, time=state.time)
+            # The per-node maps (new node -> old, moved) are the remesh pass's own bookkeeping: kept in every
+            # report, they grew the reference silo's memory by 57 kB per remesh on each rank (0.5 GB by its end).
+            report = replace(report, source=np.empty(0, np.int64), moved=np.empty(0, bool))
             tracers = self.tracer_positions(state.mesh.points)
             self.particles = new_mesh
             alive = self.tracer_cells >= 0
