@@ -5,8 +5,8 @@ left behind), 1 a run that failed numerically (:class:`~dolfinx_pfem.errors.Simu
 what was written is kept), 130 interrupted. Under ``mpirun`` a failure on one rank aborts the whole job
 (``MPI_Abort``): the other ranks would otherwise wait in their next collective call for ever.
 
-Only ``run``, ``resume``, ``study`` and ``report`` import the scenes (and so DOLFINx and mpi4py); ``check``, ``cases`` and
-``keys`` need nothing beyond the standard library and ``tomli_w``.
+Only ``run``, ``resume``, ``study`` and ``report`` import the scenes (and so DOLFINx and mpi4py); ``check``,
+``cases`` and ``keys`` need nothing beyond the standard library and ``tomli_w``.
 """
 
 from __future__ import annotations
@@ -251,7 +251,8 @@ def _abort_other_ranks(status: int) -> None:
         world.Abort(status)
 
 
-COMMANDS = {"run": cmd_run, "resume": cmd_resume, "study": cmd_study, "report": cmd_report, "check": cmd_check, "cases": cmd_cases, "keys": cmd_keys}
+COMMANDS = {"run": cmd_run, "resume": cmd_resume, "study": cmd_study, "report": cmd_report, "check": cmd_check,
+            "cases": cmd_cases, "keys": cmd_keys}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -85,8 +85,6 @@ def write_collection(path: Path, entries: list[tuple[float, str]]) -> None:
 def remove_snapshots_except(outdir: Path, keep: dict) -> None:
     """Delete the ``.pvtu`` snapshots of the field series (and their pieces) not listed in `keep`
     (``{series: [(time, .pvtu name)]}``): those an interrupted run wrote after its checkpoint."""
-    import re
-
     outdir = Path(outdir)
     for series in FieldWriter.SERIES:
         listed = {name for _, name in keep.get(series, [])}
