@@ -831,7 +831,7 @@ def _merge_triangles(Y, S, NB, area, kept, good, real, Bx, h_of, merge_factor, i
     return _without_new_pinches(S, kept, merged, Y.shape[0])
 
 
-def _pinches(tris, n):
+def pinch_vertices(tris, n):
     """Vertices where the triangles meet at a point only (more than two boundary edges): DOLFINx's parallel mesh
     duplicates such a vertex when its two fans fall on different ranks (its shared vertices come from shared
     facets), and the gathered state no longer matches the particles."""
@@ -844,11 +844,11 @@ def _without_new_pinches(S, kept, change, n, drop: bool = False, rounds: int = 6
     """`change` (triangles to add to `kept`, or with `drop` to take from it) without those that would touch a
     vertex where the result meets at a point only and kept alone did not (two portions joined, or left, at a
     single vertex)."""
-    before = _pinches(S[kept], n)
+    before = pinch_vertices(S[kept], n)
     for _ in range(rounds):
         if not change.any():
             break
-        new = _pinches(S[kept & ~change if drop else kept | change], n) & ~before
+        new = pinch_vertices(S[kept & ~change if drop else kept | change], n) & ~before
         touching = change & new[S].any(axis=1)
         if not touching.any():
             break

@@ -38,6 +38,7 @@ from dolfinx import mesh as dmesh
 from dolfinx.io.utils import distribute_entity_data
 
 from .particles import ParticleMesh
+from .remesh import pinch_vertices
 
 __all__ = ["DolfinxMesh", "to_dolfinx_mesh", "pinch_safe_partitioner", "p1_dofs_to_particles", "gather_p1",
            "scatter_p1"]
@@ -79,10 +80,7 @@ def _pinch_groups(cells: np.ndarray) -> np.ndarray:
     every triangle at a pinch joins the pinch's group, and groups sharing a triangle merge.
     """
     n_vertices = int(cells.max()) + 1
-    edges, _ = _edges(cells)
-    _, inverse, counts = np.unique(edges[:, 0] * n_vertices + edges[:, 1], return_inverse=True, return_counts=True)
-    boundary = edges[counts[inverse] == 1]
-    pinch = np.bincount(boundary.reshape(-1), minlength=n_vertices) > 2
+    pinch = pinch_vertices(cells, n_vertices)
     label = np.full(cells.shape[0], -1)
     at_pinch = pinch[cells]
     if not at_pinch.any():
