@@ -272,7 +272,7 @@ def chart(runs: list[dict], path: Path) -> None:
         bottoms = [b + v for b, v in zip(bottoms, values)]
     right.set_ylim(0, 1.45 * max(bottoms, default=1.0))
     for i, r in enumerate(ordered):
-        note = "" if r["timings_source"].startswith("all") else "*"
+        note = "*" if "last mesh only" in r["timings_source"] else ""
         right.text(i, bottoms[i], f"{bottoms[i]:.0f}{note}", ha="center", va="bottom", fontsize=7)
     right.set_xticks(range(len(ordered)))
     right.set_xticklabels(labels, fontsize=7)
@@ -280,10 +280,10 @@ def chart(runs: list[dict], path: Path) -> None:
     right.legend(fontsize=7, loc="upper left", ncol=2)
     right.grid(True, axis="y", alpha=0.3)
     title = "time per step by phase"
-    if any(not r["timings_source"].startswith("all") for r in ordered):
+    if any("last mesh only" in r["timings_source"] for r in ordered):
         title += " (* phases from the summary's last mesh)"
     right.set_title(title, fontsize=9)
-    fig.suptitle("dolfinx-pfem silo discharge cost, MUMPS LU, one process", fontsize=10)
+    fig.suptitle("dolfinx-pfem silo discharge cost, MUMPS LU, the sweep in one process", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -298,7 +298,7 @@ def table(runs: list[dict]) -> str:
     for r in runs:
         p = r["phase_seconds_per_step"]
         rss = f"{r['peak_rss_mb']:.0f}" if r["peak_rss_mb"] else "–"
-        star = "" if r["timings_source"].startswith("all") else "*"
+        star = "*" if "last mesh only" in r["timings_source"] else ""
         lines.append(f"| {r['label']} | {r['nodes_first_output'] or r['nodes']:,} | {r['steps']:,} | "
                      f"{r['wall_time_s']:.0f} | {1e3 * r['seconds_per_step']:.1f} | "
                      + " / ".join(f"{1e3 * p.get(k, 0.0):.1f}" for k in phases) + f"{star} | {rss} | "
@@ -346,7 +346,9 @@ def main(argv=None) -> int:
             print(f"--summary {path}: not there (yet); skipped", flush=True)
             continue
         case = tomllib.loads((path.parent / "case.toml").read_text()) if (path.parent / "case.toml").exists() else {}
-        runs.append(breakdown(path, case.get("case", {}).get("name", path.parent.name), "given"))
+        label = case.get("case", {}).get("name", path.parent.name)
+        ranks = json.loads(path.read_text()).get("ranks")       # summaries before 2026-12-17 lack it
+        runs.append(breakdown(path, f"{label} ({ranks} ranks)" if ranks else label, "given"))
 
     sweep = [r for r in runs if r["kind"] == "sweep"]
     results = {"runs": runs, "convergence": convergence(sweep) if len(sweep) >= 2 else {}}

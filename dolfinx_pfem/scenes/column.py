@@ -236,6 +236,7 @@ def run(case: Case, outdir: Path) -> dict:
     summary = collapse_summary(case, domain, history, t, steps, initial_nodes, state, stopped_because)
     summary["not_modelled"] = notes
     summary["wall_time_s"] = time.perf_counter() - wall_clock
+    summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     summary["figures"] = figures(outdir, case, domain, history, outlines, summary) if case.output.figures and \
         history else []

@@ -242,6 +242,7 @@ def run(case: Case, outdir: Path) -> dict:
     summary["max_penetration_m"] = max(row["max_penetration_m"] for row in history)
     summary["wall_time_s"] = time.perf_counter() - wall_clock
     summary["wall_time_per_simulated_s"] = summary["wall_time_s"] / t
+    summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     figures = []
     if case.output.figures and comm.rank == 0:

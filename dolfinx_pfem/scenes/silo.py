@@ -220,6 +220,7 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     summary["not_modelled"] = []
     summary["wall_time_s"] = loop["wall_time_s"] + time.perf_counter() - wall_clock
     summary["resumed_from_s"] = resumed_from
+    summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     figures = []
     if case.output.figures and confinement is not None:
