@@ -55,6 +55,7 @@ def test_tiny_silo_confinement(shared_tmp, scheme):
     assert summary["not_modelled"] == [], "the run stops at the outlet opening time: nothing left out"
     written = json.loads((shared_tmp / "summary.json").read_text())
     assert written["steps"] == summary["steps"] > 0
+    assert written["ranks"] == MPI.COMM_WORLD.size
 
 
 def test_frictionless_fill_on_a_smooth_wall_is_hydrostatic(tmp_path_factory):
