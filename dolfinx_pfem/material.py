@@ -21,13 +21,15 @@ Kinematic input (deviation from the brief: two accepted shapes)
 ``trial_deviator``, ``update_stress`` and ``integrate_strain_path`` take the increment either as
 
 * a displacement-increment gradient ``(..., 3, 3)``: finite increment, the old stress is transported exactly,
-  ``σ̂ = ΔF σ_n ΔFᵀ`` (objective; Lie/Truesdell transport of paper Eq. 4), and ``Δε = sym ∇Δu``; or
+  ``σ̂ = ΔF σ_n ΔFᵀ`` (objective; Lie transport of the reference model's Eq. 4), and the strain increment is
+  the midpoint one, ``Δε = sym(∇Δu (I + ½∇Δu)⁻¹)`` (objective: zero for a rigid rotation); or
 * a strain increment 4-vector ``(..., 4)``: infinitesimal increment, ``σ̂ = σ_n`` (no transport). Material-point tests
   use this to get closed-form elastic responses (``s = 2G dev ε`` exactly).
 
-The forms use the linearised transport ``σ + ∇Δu σ + σ ∇Δuᵀ``; the material update uses the exact product.
-``sym ∇Δu`` is not an objective strain measure at second order (a rigid rotation by θ gives ``(cos θ − 1)`` normal
-strains), so increments must keep rotations small per step, as in any updated-Lagrangian hypoelastic scheme.
+The forms use the linearised transport ``σ + ∇Δu σ + σ ∇Δuᵀ`` and ``sym ∇Δu``, which agree with the material
+update to first order in ∇Δu; the stress that is stored (and so accumulates over steps) is the material update's.
+Plain ``sym ∇Δu`` would not be objective at second order: a rigid rotation by θ gives ``(cos θ − 1)`` normal
+strains each step, which drove a rigidly turning mill charge to the yield cone in ~13 steps.
 
 Update per step (DESIGN §3)
 ---------------------------
@@ -197,8 +199,15 @@ def transport(stress: npt.ArrayLike, grad_du: npt.ArrayLike) -> Array:
 
 
 def strain_increment(grad_du: npt.ArrayLike) -> Array:
-    """Δε = sym ∇Δu as a 4-vector (n, 4) of tensor components, from (n, 3, 3)."""
-    return from_tensor(grad_du)
+    """Midpoint strain increment Δε = sym(∇Δu · (I + ½∇Δu)⁻¹), a 4-vector (n, 4) of tensor components.
+
+    ∇Δu (I + ½∇Δu)⁻¹ is the gradient of Δu on the midpoint configuration x_{n+½} (Hughes & Winget 1980). For a
+    rigid rotation ΔF = R it is 2(R − I)(R + I)⁻¹, which is skew, so Δε = 0 exactly: the increment is objective
+    (guarded by tests/test_objectivity.py). A uniaxial stretch e gives e/(1 + e/2).
+    """
+    grad = np.asarray(grad_du, dtype=float)
+    midpoint = np.eye(3) + 0.5 * grad
+    return from_tensor(grad @ np.linalg.inv(midpoint))
 
 
 def _is_gradient(increment: Array) -> bool:

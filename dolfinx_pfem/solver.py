@@ -259,7 +259,8 @@ class MixedStep:
 
             def deviator_of(kinematics):
                 return tensor_from_vector4(self.deviator_iterate) + mixed_up.deviator_linearisation(
-                    kinematics, increment - increment_k, pressure - pressure_k, c, tangent, self.ds_dpressure)
+                    kinematics, increment - increment_k, pressure - pressure_k, c, tangent, self.ds_dpressure,
+                    increment_k)
         deviatoric = deviator_of(self.kinematics)
         residual = mixed_up.step_residual(self.kinematics, msh, (increment, pressure), test, c, deviatoric,
                                           stabilised)

@@ -105,15 +105,40 @@ def implex_deviator(kin: Kinematics, du, c: StepCoefficients):
     return c.implex_factor * trial_deviator(kin, du, c)
 
 
-def deviator_linearisation(kin: Kinematics, du, p, c: StepCoefficients, ds_dtrial, ds_dpressure):
-    """Directional derivative δs = T·δs_trial(δu) + t_p δp of the return-mapped deviator, Pa (3×3 UFL tensor).
+def trial_deviator_derivative(kin: Kinematics, du, c: StepCoefficients, increment_k):
+    """Derivative of the material update's trial deviator at the iterate Δu_k in the direction δu, Pa (3×3 UFL).
+
+    The update is s_tr = dev(ΔF σ_n ΔFᵀ) + 2G dev sym(G M⁻¹) with G = ∇Δu, ΔF = I + G, M = I + ½G (the
+    midpoint strain of `material.strain_increment`). G and M commute, so d(G M⁻¹) = M⁻¹ δG M⁻¹ and
+
+      δs_tr = dev(δG σ_n ΔF_kᵀ + ΔF_k σ_n δGᵀ) + 2G dev sym(M_k⁻¹ δG M_k⁻¹).
+
+    At Δu_k = 0 this is `trial_deviator_increment`. Newton's quadratic convergence on the implicit scheme
+    (tests/test_schemes.py) depends on it matching the update exactly.
+    """
+    grad_du = kin.grad(du)
+    grad_k = kin.grad(increment_k)
+    identity = ufl.Identity(3)
+    stretch_k = identity + grad_k
+    midpoint_inverse = ufl.inv(identity + 0.5 * grad_k)
+    stress_old = tensor_from_vector4(c.deviator_old) + c.pressure_old * identity
+    transport = grad_du * stress_old * stretch_k.T + stretch_k * stress_old * grad_du.T
+    strain = ufl.sym(midpoint_inverse * grad_du * midpoint_inverse)
+    return deviator(transport) + 2.0 * c.shear_modulus * deviator(strain)
+
+
+def deviator_linearisation(kin: Kinematics, du, p, c: StepCoefficients, ds_dtrial, ds_dpressure, increment_k):
+    """Directional derivative δs = T·δs_trial(δu) + t_p δp of the return-mapped deviator at the iterate Δu_k, Pa
+    (3×3 UFL tensor).
 
     Args:
         du, p: the direction (δu, δp) (trial functions).
         ds_dtrial: T, cellwise 4×4 UFL matrix acting on tensor-component 4-vectors.
         ds_dpressure: t_p, cellwise 4-vector.
+        increment_k: the iterate Δu_k at which the trial deviator is differentiated.
     """
-    delta = ds_dtrial * vector4_from_tensor(trial_deviator_increment(kin, du, c)) + ds_dpressure * p
+    delta_trial = trial_deviator_derivative(kin, du, c, increment_k)
+    delta = ds_dtrial * vector4_from_tensor(delta_trial) + ds_dpressure * p
     return tensor_from_vector4(delta)
 
 
