@@ -31,8 +31,9 @@ test: setup
 	@$(MAKE) --no-print-directory test-serial
 	@$(MAKE) --no-print-directory test-mpi
 
+# The serial run spreads its tests over $(NP) processes (pytest-xdist); each is an MPI singleton.
 test-serial:
-	$(VPY) -m pytest -q --color=no tests
+	$(VPY) -m pytest -q --color=no -n $(NP) tests
 
 # tests/test_environment.py holds an MPI-collective test, so "no tests collected" (exit 5)
 # cannot happen legitimately here and is treated as a failure like any other.

@@ -276,12 +276,15 @@ def test_failure_on_one_rank_ends_the_parallel_job(tmp_path, case_file, error):
         pytest.skip("no mpirun")
     script = tmp_path / "fails.py"
     script.write_text(ONE_RANK_FAILS.format(error=error))
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    # The test process is an MPI singleton: its own OMPI_/PMIX_ variables would make the child mpirun a member of
+    # this process's job (it then exits 1 silently), so the child gets the environment without them.
+    env = {key: value for key, value in os.environ.items() if not key.startswith(("OMPI_", "PMIX_", "ORTE_"))}
+    env.update(PYTHONPATH=str(ROOT), OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
     cmd = [mpirun, "-n", "2"] + (["--oversubscribe"] if (os.cpu_count() or 1) < 2 else [])
     proc = subprocess.run(cmd + [sys.executable, str(script), str(case_file(SILO)), str(tmp_path / "res")],
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0
-    assert "gathered 3 rows for 2 entities" in proc.stderr
+    assert "gathered 3 rows for 2 entities" in proc.stderr, (proc.returncode, proc.stdout, proc.stderr)
 
 
 def test_resume_needs_a_run_directory_with_a_checkpoint(tmp_path, case_file):
