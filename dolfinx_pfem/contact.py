@@ -1,12 +1,29 @@
 """The numpy side of tool contact: nodal tool data before a solve, contact status after it, tool loads.
 
-`ContactState` owns the P1 fields of `forms.contact.ContactCoefficients` on one mesh. Before each
-solve (`prepare`) it evaluates the tools (signed distances, normals, surface velocities, friction) at
-every node for the end of the step and sets the Impl-Ex status: a node is in contact if its last
-Nitsche normal trial was compressive or if the predicted gap d + n·Δt v_n is closed. After a step
-(`update_status`) it projects the Nitsche trials P_N, P_T onto the boundary nodes (lumped, one
-vector assembly each) and freezes contact (P_N < 0) and the friction factor β_T = min(1, μλ/|P_T|)
-for the next step. `nodal_forces` gives the consistent nodal contact forces f_i = ∫_Γ φ_i t dV_Γ, N (per metre in
+`ContactState` owns the P1 fields of `forms.contact.ContactCoefficients` on one mesh. After a step
+(`update_status`, before the nodes move) it projects onto the boundary nodes (lumped, one vector assembly
+each) the Nitsche normal trial P_N and the material's boundary stresses σ_NN, σ_Nτ, and commits for the next
+step: the contact status (P_N < 0), the contact pressure λ_n = −min(P_N, 0) ≥ 0 (clipped to compression: a node
+that ended the step in tension is released and carries no friction bound) and σ_NN, σ_Nτ. Before each solve
+(`prepare`) it evaluates the tools (signed distances, normals, surface velocities, friction) at the boundary
+nodes for the end of the step and sets the Impl-Ex state of the step:
+
+- contact a = 1 if the node was pressed at the end of the last step (and is not now clearly away) or if its
+  predicted gap d + n·Δt v_n is closed;
+- the friction of the step from the tangential trial predicted for *this* step at *its* Δt,
+  P̂_T = σ_Nτ,n − γ Δt τ·(v_n − v_tool) (Pa; γ = γ0 E/h projected on the current mesh): for a node held from the
+  last step the factor β_T = min(1, μλ_n/|P̂_T|); for a new contact, tested against the predicted pressure
+  λ̂ = −min(σ_NN,n + γ ĝ, 0), ĝ = g + Δt n·v_n, stick (β_T = 1) or Coulomb sliding μ times the step's own normal
+  traction against the predicted slip (`_friction_state`).
+
+What is lagged: the status, λ_n and the boundary stresses σ_NN, σ_Nτ come from the end of the last step; the slip
+is predicted from v_n. Nothing depends on the previous Δt, so a change of Δt leaves the mobilised friction at
+μλ |s|/|ŝ| (s the step's slip, ŝ the predicted one: 1 + a Δt/v for a slip accelerating at a); the factor frozen
+from the previous step's trial, whose penalty part γ s scales with Δt, gave μλ Δt/Δt_old. Within a step the
+linear Impl-Ex traction is not clipped (a node held from the last step can carry tension for that step); the
+committed status and λ are.
+
+`nodal_forces` gives the consistent nodal contact forces f_i = ∫_Γ φ_i t dV_Γ, N (per metre in
 plane strain, full ring in axisymmetry), from which tool forces and torques are sums.
 
 Each node is held by its closest tool (the first constraint layer) and, if the tool set has corner pairs
@@ -24,8 +41,8 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from dolfinx_pfem.forms.contact import (ContactCoefficients, contact_residual, contact_traction, nitsche_quantities,
-                                        nodal_ds)
+from dolfinx_pfem.forms.contact import (ContactCoefficients, contact_residual, contact_traction, nitsche_parts,
+                                        nitsche_quantities, nodal_ds)
 
 FAR = 1.0e3
 """Distance, m, standing in for "no tool here" (keeps the assembled forms finite)."""
@@ -62,10 +79,13 @@ class ContactLayer:
             friction=fem.Function(Q, name="friction" + suffix),
             active=fem.Function(Q, name="contact_active" + suffix),
             friction_factor=fem.Function(Q, name="friction_factor" + suffix),
+            slide_direction=fem.Function(Q, name="slide_direction" + suffix),
             penalty=penalty, young_modulus=young_modulus)
         self.status_active = np.zeros(nodes, dtype=bool)   # last Nitsche normal trial compressive
-        self.friction_factor = np.ones(nodes)               # β_T = min(1, μλ/|P_T|) of the last step
-        self.pressure = np.zeros(nodes)                     # contact pressure λ ≥ 0 at the nodes, Pa
+        self.friction_factor = np.ones(nodes)               # β_T of the step last prepared
+        self.pressure = np.zeros(nodes)                     # committed contact pressure λ ≥ 0 at the nodes, Pa
+        self.normal_stress = np.zeros(nodes)                # σ_NN of the material at the end of the last step, Pa
+        self.shear_stress = np.zeros(nodes)                 # σ_Nτ of the material at the end of the last step, Pa
         self.tool = np.zeros(nodes, dtype=np.int64)
         self.forms = None
         self.force_expression = None                        # UFL of the nodal contact forces (test function of V)
@@ -152,14 +172,19 @@ class ContactState:
         v = ufl.TestFunction(self.V)
         ds = nodal_ds(self.msh)
         self._measure = fem.form(weight * q * ds)
+        # γ = γ0 E/h depends on the mesh and E only (the same for every layer).
+        self._gamma = fem.form(weight * nitsche_parts(self.msh, du, p, deviatoric_stress,
+                                                      self.layers[0].coefficients)["gamma"] * q * ds)
         for layer in self.layers:
             c = layer.coefficients
-            _, _, normal_trial, tangential_trial = nitsche_quantities(self.msh, du, p, deviatoric_stress, c)
+            parts = nitsche_parts(self.msh, du, p, deviatoric_stress, c)
+            _, _, normal_trial, _ = nitsche_quantities(self.msh, du, p, deviatoric_stress, c)
             traction = contact_traction(self.msh, du, p, deviatoric_stress, c, frozen)
             layer.force_expression = weight * ufl.dot(traction, v) * ds
             layer.forms = {
                 "normal_trial": fem.form(weight * normal_trial * q * ds),
-                "tangential_trial": fem.form(weight * tangential_trial * q * ds),
+                "normal_stress": fem.form(weight * parts["normal_stress"] * q * ds),
+                "shear_stress": fem.form(weight * parts["shear_stress"] * q * ds),
                 "force": fem.form(layer.force_expression),
             }
 
@@ -190,19 +215,27 @@ class ContactState:
 
         index, distance, normal, tool_velocity = self.tools.closest(xb, time_end)
         now = np.minimum(self.tools.distance(xb, time_end - dt), FAR) if self.recovery_speed is not None else None
+        gamma = self._nodal_average(self._gamma)
+        increment = dt * velocity                     # the predicted increment Δû = Δt v_n, m
         self._prepare_layer(self.layers[0], *everywhere(index, distance, normal, tool_velocity, now), dt, velocity,
-                            size)
+                            size, gamma, increment)
         if len(self.layers) > 1:
             partner, distance, normal, tool_velocity = self.tools.partner(xb, index, time_end)
             if self.recovery_speed is not None:
                 now = np.minimum(self.tools.partner(xb, index, time_end - dt)[1], FAR)
             self._prepare_layer(self.layers[1], *everywhere(partner, distance, normal, tool_velocity, now), dt,
-                                velocity, size)
+                                velocity, size, gamma, increment)
+
+    def _nodal_average(self, form) -> np.ndarray:
+        """∫_Γ φ_i f dV_Γ / ∫_Γ φ_i dV_Γ per local node for `form` = ∫_Γ f φ dV_Γ (0 off the boundary)."""
+        measure = _assemble(self._measure)[self.q_dof]
+        on_boundary = measure > 0.0
+        return np.where(on_boundary, _assemble(form)[self.q_dof] / np.where(on_boundary, measure, 1.0), 0.0)
 
     def _prepare_layer(self, layer: ContactLayer, index, distance, normal, tool_velocity, now, dt, velocity,
-                       size) -> None:
+                       size, gamma, increment) -> None:
         """One layer's fields: tool `index` per node (−1: none), its signed distance at t_{n+1} and at t_n (`now`,
-        with a recovery speed), normal and surface velocity."""
+        with a recovery speed), normal and surface velocity; `gamma` is γ = γ0 E/h per node, Pa/m."""
         distance = np.minimum(distance, FAR)          # absent tools (an open gate) are at +inf
         c = layer.coefficients
         layer.tool = index
@@ -229,7 +262,45 @@ class ContactState:
             c.normal.x.array[2 * self.v_dof + component] = normal[:, component]
             c.tool_increment.x.array[2 * self.v_dof + component] = dt * tool_velocity[:, component]
         c.active.x.array[self.q_dof] = active
+        layer.friction_factor, direction = self._friction_state(layer, index, active & ~released & layer.status_active,
+                                                                gap, normal, tool_velocity, dt, increment, gamma)
         c.friction_factor.x.array[self.q_dof] = layer.friction_factor
+        c.slide_direction.x.array[self.q_dof] = direction
+
+    def _friction_state(self, layer: ContactLayer, index, held, gap, normal, tool_velocity, dt, increment,
+                        gamma) -> tuple[np.ndarray, np.ndarray]:
+        """(β_T, δ) per local node for the step about to be solved with `dt`; the step's tangential traction is
+        t_T = a (β_T P_T − δ μ P_N) (`forms.contact`).
+
+        The tangential trial is predicted at the increment Δû = `increment` (Δt v_n): P̂_T = σ_Nτ,n − γ ŝ,
+        ŝ = τ·(Δû − Δt v_tool) (Pa, m). Its penalty part scales with this step's Δt exactly as the trial of the solve
+        will, so β_T |P̂_T| = μλ whatever the previous Δt was.
+
+        - Nodes `held` from the last step (pressed at its end): β_T = min(1, μλ_n/|P̂_T|) with the committed
+          λ_n ≥ 0; δ = 0.
+        - New contacts (no committed λ): the trial is tested against the predicted λ̂ = −min(σ_NN,n + γ ĝ, 0) ≥ 0,
+          ĝ = g + n·Δû (m). Sticking: β_T = 1, δ = 0. Sliding with λ̂ > 0: β_T = 0, δ = sign(P̂_T) (against the
+          predicted slip), so t_T = δ μ λ with the step's own λ = −P_N. Sliding with λ̂ = 0 (no compression
+          predicted): no friction.
+
+        (Before, a new contact's factor came from a step that ended without pressure: no friction in its first step.
+        λ̂ itself is a poor bound for a landing, whose approach the solve arrests while ĝ extrapolates it: as a
+        factor on P_T it gave 6.5 μλ in a block's landing step. The sliding direction is frozen for that one step
+        only; frozen for every sliding node, a silo fill ringing against its wall made the wall carry 2 times the
+        fill's weight, upwards.)
+        """
+        tangent = np.column_stack([normal[:, 1], -normal[:, 0]])            # τ = (−N_y, N_x), N = −n
+        predicted_slip = np.einsum("ij,ij->i", tangent, increment - dt * tool_velocity)
+        predicted_gap = gap + np.einsum("ij,ij->i", normal, increment)
+        predicted_pressure = np.clip(-(layer.normal_stress + gamma * predicted_gap), 0.0, None)
+        friction = np.where(index >= 0, self.tools.friction[index], 0.0)
+        trial = layer.shear_stress - gamma * predicted_slip
+        magnitude = np.abs(trial)
+        limit = friction * np.where(held, layer.pressure, predicted_pressure)
+        slides = magnitude > limit
+        new_slide = slides & ~held & (limit > 0.0)
+        beta = np.where(slides & ~new_slide, limit / np.maximum(magnitude, 1e-300), np.where(new_slide, 0.0, 1.0))
+        return beta, np.where(new_slide, np.sign(trial), 0.0)
 
     def _update_surface_radius(self) -> None:
         """r̃_i = ∫_Γ φ_i r ds / ∫_Γ φ_i ds at the boundary nodes (r elsewhere), m: with it the nodal rule integrates
@@ -253,22 +324,21 @@ class ContactState:
 
     # ---------------------------------------------------------------- after a solve
     def update_status(self) -> None:
-        """Freeze contact and stick/slip for the next step from this step's Nitsche trials (before the mesh moves)."""
+        """Commit the contact state for the next step from this step's solution (before the mesh moves): status
+        P_N < 0, pressure λ = −min(P_N, 0) ≥ 0 (no adhesion), boundary stresses σ_NN, σ_Nτ (Pa)."""
         measure = _assemble(self._measure)[self.q_dof]
         on_boundary = measure > 0.0
         safe = np.where(on_boundary, measure, 1.0)
+
+        def nodal(form):
+            return np.where(on_boundary, _assemble(form)[self.q_dof] / safe, 0.0)
+
         for layer in self.layers:
-            normal_trial = np.where(on_boundary, _assemble(layer.forms["normal_trial"])[self.q_dof] / safe, 0.0)
-            tangential_trial = np.where(on_boundary,
-                                        _assemble(layer.forms["tangential_trial"])[self.q_dof] / safe, 0.0)
-            friction = layer.coefficients.friction.x.array[self.q_dof]
+            normal_trial = nodal(layer.forms["normal_trial"])
             layer.status_active = on_boundary & (normal_trial < 0.0) & (layer.tool >= 0)
             layer.pressure = np.where(layer.status_active, -normal_trial, 0.0)
-            # Every boundary node gets a factor, also one not pressed at the end of this step: if the predicted gap
-            # brings it into contact next step, a default "stick" (β_T = 1) would pin the body there.
-            limit = friction * layer.pressure
-            magnitude = np.abs(tangential_trial)
-            layer.friction_factor = np.where(magnitude > limit, limit / np.maximum(magnitude, 1e-300), 1.0)
+            layer.normal_stress = nodal(layer.forms["normal_stress"])
+            layer.shear_stress = nodal(layer.forms["shear_stress"])
 
     def nodal_forces(self) -> np.ndarray:
         """Consistent nodal contact forces on the material at the current solution, per layer: (layers, nodes, 2),
@@ -332,12 +402,17 @@ class ContactState:
         state = {}
         for layer in self.layers:
             state.update({"contact_active" + layer.suffix: layer.status_active.astype(float),
-                          "friction_factor" + layer.suffix: layer.friction_factor.copy(),
-                          "contact_pressure" + layer.suffix: layer.pressure.copy()})
+                          "contact_pressure" + layer.suffix: layer.pressure.copy(),
+                          "contact_normal_stress" + layer.suffix: layer.normal_stress.copy(),
+                          "contact_shear_stress" + layer.suffix: layer.shear_stress.copy()})
         return state
 
     def load_state(self, nodal: dict[str, np.ndarray]) -> None:
+        """Set the committed status from `nodal_state` arrays (a state written before the boundary stresses were
+        kept has none: they start at 0, and the first step's friction comes from its predicted slip alone)."""
         for layer in self.layers:
             layer.status_active = nodal["contact_active" + layer.suffix] > 0.5
-            layer.friction_factor = np.clip(nodal["friction_factor" + layer.suffix], 0.0, 1.0)
-            layer.pressure = nodal["contact_pressure" + layer.suffix]
+            layer.pressure = np.clip(nodal["contact_pressure" + layer.suffix], 0.0, None)
+            zero = np.zeros_like(layer.pressure)
+            layer.normal_stress = np.asarray(nodal.get("contact_normal_stress" + layer.suffix, zero), dtype=float)
+            layer.shear_stress = np.asarray(nodal.get("contact_shear_stress" + layer.suffix, zero), dtype=float)

@@ -4,7 +4,7 @@ Blocks: an elastic block (G = 7 MPa, κ = 60 MPa, ρ = 2000 kg/m³, a cohesion o
 only by contact with a rigid plane, no Dirichlet condition at all. Impl-Ex freezes contact and
 stick/slip from the previous step (one linear solve); the implicit scheme solves them by semi-smooth
 Newton with a backtracking line search. Silo: a granular fill (b1 = 1) filled gradually against a
-rough wall tool; Janssen's law.
+rough wall tool; Janssen's law. Friction under a changing Δt: tests/test_friction_dt.py.
 """
 
 import numpy as np
@@ -55,7 +55,8 @@ def penetration(step, normal, size=SIZE) -> float:
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_block_on_an_incline_slides_at_the_coulomb_acceleration(scheme):
     """30° slope, μ = 0.3 (tan 30° = 0.58 > μ): the mean velocity along the slope grows at g (sin θ − μ cos θ)
-    = 2.356 m/s² within 3 % (measured to 1e-12 in both schemes, 0.1 s-0.3 s); penetration < 1 % of h."""
+    = 2.356 m/s² within 3 % (0.1 s-0.3 s; measured −0.6 % Impl-Ex, whose friction μλ |v_{n+1}|/|v_n| lags the
+    slip's acceleration by a step, and 1e-15 implicit); penetration < 1 % of h."""
     step, along, normal = block_on_plane(scheme, 30.0, 0.3)
     times, speeds = [], []
     for _ in range(300):
@@ -153,21 +154,35 @@ def wall_penetration(step, radius: float) -> float:
     return step.comm.allreduce(max(float(step.msh.geometry.x[:, 0].max()) - radius, 0.0), op=MPI.MAX)
 
 
+def janssen(z, height: float, diameter: float, k: float, friction: float):
+    """Janssen's wall pressure (ρ g D/4μ)(1 − exp(−4μK(H − z)/D)), Pa."""
+    asymptote = DENSITY * GRAVITY * diameter / (4.0 * friction)
+    return asymptote * (1.0 - np.exp(-4.0 * friction * k * (height - z) / diameter))
+
+
 def test_filled_silo_wall_pressure_follows_janssen():
-    """Wall friction μ = 0.6, implicit scheme (semi-smooth Newton), 0.07 m cells: above z = D/2 (the floor's zone of
-    influence) the wall's contact pressure follows Janssen's p_w = (ρ g D/4μ)(1 − exp(−4μK(H − z)/D)) with K the
-    simulation's own σ_rr/σ_zz next to the wall, RMS deviation < 5 % of the asymptote ρ g D/4μ (measured 4.3 %;
-    4.8 % / 3.9 % with 0.1 / 0.05 m cells; Impl-Ex mobilises only ~80 % of the friction and deviates 9-13 %)."""
+    """Wall friction μ = 0.6, Impl-Ex (the scheme the scenes run), 0.07 m cells: above z = D/2 (the floor's zone of
+    influence) the wall's contact pressure follows Janssen's p_w with K the simulation's own σ_rr/σ_zz next to the
+    wall, RMS deviation < 10 % of the asymptote ρ g D/4μ (measured 7.6 %; Janssen curves with 0.85 μ and 0.9 μ
+    lie 11 % and 7 % from the one with μ). The Janssen curve fitted over the mobilised friction μ' has
+    0.85 ≤ μ'/μ ≤ 1 (measured 0.90) and fits within 4 % (measured 2.6 %). (The implicit scheme: 4.3 %, μ'/μ = 0.95.
+    Impl-Ex freezes stick/slip for a step, so the wall friction creeps between stick and slip at ~0.9 μλ.)"""
     radius, size, mu = 0.5, 0.07, 0.6
-    step = filled_silo("implicit", mu, size)
+    step = filled_silo("implex", mu, size)
     z, pressure, k, height = wall_profile(step, radius, size)
     diameter = 2.0 * radius
     asymptote = DENSITY * GRAVITY * diameter / (4.0 * mu)
-    janssen = asymptote * (1.0 - np.exp(-4.0 * mu * k * (height - z) / diameter))
     upper = (z > 0.5 * diameter) & (z < height - 0.5 * size)
-    rms = np.sqrt(np.mean((pressure[upper] - janssen[upper]) ** 2)) / asymptote
+
+    def rms(friction):
+        return np.sqrt(np.mean((pressure[upper] - janssen(z[upper], height, diameter, k, friction)) ** 2)) / asymptote
+
+    fractions = np.linspace(0.5, 1.2, 71)
+    fits = np.array([rms(fraction * mu) for fraction in fractions])
     assert 0.6 < k < 0.9
-    assert rms < 0.05, rms
+    assert rms(mu) < 0.10, rms(mu)
+    assert 0.85 <= fractions[fits.argmin()] <= 1.0, fractions[fits.argmin()]
+    assert fits.min() < 0.04, fits.min()
     assert pressure[upper].max() < 1.25 * asymptote, "the wall pressure saturates"
     assert wall_penetration(step, radius) < 0.01 * size
 

@@ -13,16 +13,34 @@ the contact normal N = −n (out of the material, into the tool) and the tangent
 The material's contact traction is t = t_N N + t_T τ with (Coulomb, contact pressure λ = −t_N ≥ 0)
 
   t_N = min(P_N, 0),  t_T = clamp(P_T, −μ λ, μ λ)      (implicit: semi-smooth Newton via UFL derivative)
-  t_N = a P_N,        t_T = a β_T P_T                   (Impl-Ex: contact a ∈ {0, 1} and the friction factor
-                                                       β_T = min(1, μ λ/|P_T|) frozen from the previous step)
+  t_N = a P_N,        t_T = a (β_T P_T − δ μ P_N)       (Impl-Ex: contact a ∈ {0, 1}, friction factor β_T ∈ [0, 1]
+                                                       and δ ∈ {−1, 0, 1}, all set before the solve)
 
 Impl-Ex friction is the analogue of its plasticity (s = β s_trial): the tangential trial is scaled by a
-factor known before the solve, so the traction always opposes the current trial slip. (Freezing the
-slip *direction* instead pumped energy into a silo fill ringing against a rough wall: whenever the
-relative motion reversed, the lagged friction pushed along it, and the wall came to carry 1.4 times the
-weight.)
+factor known before the solve, so the traction opposes the current trial slip. (Freezing the slip
+*direction* instead pumped energy into a silo fill ringing against a rough wall: whenever the relative
+motion reversed, the lagged friction pushed along it, and the wall came to carry 1.4 times the weight.)
+The factor is set at the start of each step, at that step's Δt, from the trial predicted for it
+(`contact.ContactState`; units Pa, Pa, m):
 
-and the momentum residual gains −∫_Γ t·w dV_Γ (the θ = 0 Nitsche variant: consistent, no symmetry
+  β_T = min(1, μ λ / |P̂_T|),  P̂_T = σ_Nτ,n − γ ŝ,  ŝ = Δt τ·(v_n − v_tool)
+
+with σ_Nτ,n the material's boundary shear stress at the end of the last step (a stress: independent of Δt)
+and ŝ the slip predicted over *this* step. While sliding the trial is dominated by its penalty part γ s,
+proportional to Δt × slip speed (γ s/μλ ~ 1e4 on a block sliding at 0.5 m/s, Δt = 1 ms), so the factor frozen from
+the previous step's trial that was used before gave |t_T| = μλ Δt/Δt_old: 0.1 μλ after a 10× cut of Δt,
+up to ~8 μλ after a 10× raise, 1.25 μλ while Δt grows by 1.25 per step. Now |t_T| = μλ |s|/|ŝ| (1 + O(β_T))
+with s the step's own slip: the Coulomb bound at any Δt, up to the change of the slip speed over the step
+(1 + a Δt/v for a slip accelerating at a; 0.3-0.6 % on the block of tests/test_friction_dt.py).
+
+What is lagged: λ = λ_n = −min(P_N, 0) ≥ 0 committed at the end of the last step (on a node held from it,
+δ = 0), the boundary stresses σ_NN,n, σ_Nτ,n, the contact status, and the slip speed (v_n). A new contact has
+no λ_n: its predicted trial is tested against λ̂ = −min(σ_NN,n + γ ĝ, 0) (ĝ its gap at Δu = Δt v_n); sticking,
+β_T = 1, δ = 0; sliding, β_T = 0 and δ = sign(P̂_T), so t_T = δ μ λ with the step's own λ = −P_N (its direction
+frozen for that one step). Within a step nothing is clipped (a linear step cannot): a held node may carry
+tension until the step ends, when its status and λ are committed clipped to compression.
+
+The momentum residual gains −∫_Γ t·w dV_Γ (the θ = 0 Nitsche variant: consistent, no symmetry
 term). Tension positive: σ_NN < 0 presses the material on the tool.
 
 The boundary integrals use the nodal (trapezoidal, 2-point Gauss–Lobatto) rule, `nodal_ds`: the gap,
@@ -48,7 +66,9 @@ class ContactCoefficients:
         tool_increment: the tool surface's displacement over the step, m (P1 vector).
         friction: Coulomb coefficient μ of the closest tool (P1 scalar).
         active: Impl-Ex contact status a (P1 scalar, 1 in contact).
-        friction_factor: Impl-Ex friction factor β_T ∈ [0, 1] (P1 scalar, 1 sticking).
+        friction_factor: Impl-Ex friction factor β_T ∈ [0, 1] of the step (P1 scalar, 1 sticking).
+        slide_direction: Impl-Ex δ ∈ {−1, 0, 1} of the step (P1 scalar): ±1 on a new contact predicted to slide,
+            whose tangential traction is then δ μ λ with the step's own λ = −P_N; 0 elsewhere.
         penalty: γ0, dimensionless (Constant).
         young_modulus: E of the material, Pa (UFL expression).
     """
@@ -59,6 +79,7 @@ class ContactCoefficients:
     friction: object
     active: object
     friction_factor: object
+    slide_direction: object
     penalty: object
     young_modulus: object
 
@@ -83,18 +104,29 @@ def nitsche_size(msh):
     return ufl.min_value(ufl.CellDiameter(msh), (2.0 / 3.0 ** 0.5) * height)
 
 
-def nitsche_quantities(msh, du, p, deviatoric_stress, c: ContactCoefficients):
-    """(N, τ, P_N, P_T) of the module docstring at the boundary, as UFL expressions."""
+def nitsche_parts(msh, du, p, deviatoric_stress, c: ContactCoefficients) -> dict:
+    """The pieces of the Nitsche trials at the boundary, as UFL expressions.
+
+    Returns:
+        ``N``, ``tangent`` (τ), ``gamma`` (γ = γ0 E/h, Pa/m), ``normal_stress`` σ_NN and ``shear_stress`` σ_Nτ of
+        the material at (Δu, p) (Pa, tension positive), ``gap`` g = d + n·Δu and ``slip`` s = τ·(Δu − Δu_tool) (m),
+        so that P_N = σ_NN + γ g and P_T = σ_Nτ − γ s.
+    """
     n = c.normal
     N = -n
     tangent = ufl.as_vector((-N[1], N[0]))
     stress = in_plane(deviatoric_stress) + p * ufl.Identity(2)
-    gamma = c.penalty * c.young_modulus / nitsche_size(msh)
-    gap = c.gap + ufl.dot(n, du)
-    slip = ufl.dot(tangent, du - c.tool_increment)
-    normal_trial = ufl.dot(N, stress * N) + gamma * gap
-    tangential_trial = ufl.dot(tangent, stress * N) - gamma * slip
-    return N, tangent, normal_trial, tangential_trial
+    return {"N": N, "tangent": tangent, "gamma": c.penalty * c.young_modulus / nitsche_size(msh),
+            "normal_stress": ufl.dot(N, stress * N), "shear_stress": ufl.dot(tangent, stress * N),
+            "gap": c.gap + ufl.dot(n, du), "slip": ufl.dot(tangent, du - c.tool_increment)}
+
+
+def nitsche_quantities(msh, du, p, deviatoric_stress, c: ContactCoefficients):
+    """(N, τ, P_N, P_T) of the module docstring at the boundary, as UFL expressions."""
+    q = nitsche_parts(msh, du, p, deviatoric_stress, c)
+    normal_trial = q["normal_stress"] + q["gamma"] * q["gap"]
+    tangential_trial = q["shear_stress"] - q["gamma"] * q["slip"]
+    return q["N"], q["tangent"], normal_trial, tangential_trial
 
 
 def contact_traction(msh, du, p, deviatoric_stress, c: ContactCoefficients, frozen: bool):
@@ -102,7 +134,8 @@ def contact_traction(msh, du, p, deviatoric_stress, c: ContactCoefficients, froz
     N, tangent, normal_trial, tangential_trial = nitsche_quantities(msh, du, p, deviatoric_stress, c)
     if frozen:
         t_normal = c.active * normal_trial
-        t_tangential = c.active * c.friction_factor * tangential_trial
+        # a ∈ {0, 1}: −δ μ t_N = −δ μ a P_N.
+        t_tangential = c.active * c.friction_factor * tangential_trial - c.slide_direction * c.friction * t_normal
     else:
         t_normal = ufl.min_value(normal_trial, 0.0)
         bound = -c.friction * t_normal                                  # μ λ ≥ 0
