@@ -169,16 +169,15 @@ def test_tiny_mill_torques_agree(shared_tmp):
     # The drum lifts the charge on its rising (+x) side: a positive driving torque and power.
     assert summary["mean_torque_nm"] > 1.0 and summary["mean_power_w"] > 0.0
     assert summary["mean_power_w"] == pytest.approx(summary["mean_torque_nm"] * plan["omega_rad_s"], rel=1e-9)
-    # Measured serially: energy −1.1 %, lever arm +6.9 % (0.3 of a revolution after the ramp is not yet steady),
-    # the material's volume −1e-5 (+0.82 % before the continuity equation's volume correction), all of it −1e-5:
-    # merging closed 2.4e-4 and the free surface gave it back (+0.055 % before), repose 41°, deepest
-    # penetration 1.5 mm (one remesh; µm otherwise).
+    # Measured serially: energy −1.2 %, lever arm within 10 % (0.3 of a revolution after the ramp is not yet
+    # steady), the material's volume within 1e-3, repose 39°, deepest penetration below 4 mm. Whether a cascade
+    # closes a gap by merging depends on where it lands; when it does, the compaction is the merged volume
+    # (tests/test_remesh.py checks the merge volumes against exact ones).
     assert abs(summary["energy_vs_tractions_rel"]) < 0.03
     assert abs(summary["lever_arm_vs_tractions_rel"]) < 0.1
     assert abs(summary["volume_change_rel"]) < 1e-3
     assert abs(summary["volume_drift_rel"]) < 1e-3
-    assert summary["volume_merged_rel"] > 0.0
-    assert summary["volume_compacted_rel"] == pytest.approx(summary["volume_merged_rel"], rel=1e-3)
+    assert summary["volume_compacted_rel"] == pytest.approx(summary["volume_merged_rel"], rel=1e-3, abs=1e-12)
     assert 20.0 < summary["repose_angle_deg"] < 60.0
     assert summary["max_penetration_m"] < 0.004
 

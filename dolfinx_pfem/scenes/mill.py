@@ -59,7 +59,7 @@ TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "drum_angle_rad", "drum_speed_r
                       "torque_energy_nm", "torque_lever_arm_nm", "kinetic_energy_j", "internal_power_w",
                       "gravity_power_w", "slip_power_w", "drum_power_w", "centroid_x_m", "centroid_y_m",
                       "repose_angle_deg", "max_velocity_m_s", "max_penetration_m", "volume_m3", "remeshes",
-                      "rods_kinetic_energy_j", "rods_wall_penetration_rel"]
+                      "rods_kinetic_energy_j", "rods_wall_penetration_rel", "rigid_bulk_plastic_share"]
 ROD_COLUMNS = ["time_s", "rod", "diameter_m", "x_m", "y_m", "angle_rad", "speed_m_s"]
 LIFTER_PHASE = math.pi / 8.0
 """Angle of the first lifter at rest, rad: lifters sit between the axes, none at the bottom or at the surface."""
@@ -182,7 +182,8 @@ def run(case: Case, outdir: Path) -> dict:
                     "max_velocity_m_s": step.max_speed(), "max_penetration_m": deepest_penetration(step, tools, t),
                     "volume_m3": step.volume() * depth, "remeshes": len(domain.reports),
                     "rods_kinetic_energy_j": system.kinetic_energy() * depth if system else 0.0,
-                    "rods_wall_penetration_rel": system.wall_penetration_rel if system else 0.0})
+                    "rods_wall_penetration_rel": system.wall_penetration_rel if system else 0.0,
+                    "rigid_bulk_plastic_share": rigid_bulk_plastic_share(step, drum, t, radius)})
         series.write(row)
         for k, rod in enumerate(rods):
             rod_table.write({"time_s": t, "rod": k + 1, "diameter_m": 2.0 * rod.radius, "x_m": rod.centre(t)[0],
@@ -319,6 +320,32 @@ def energy_torque(means: dict) -> dict:
     power, omega = out.pop("energy_balance_power_w", float("nan")), out.pop("drum_speed_rad_s", 0.0)
     out["torque_energy_nm"] = power / omega if omega > 0.0 else float("nan")
     return out
+
+
+RIGID_SPEED_SHARE = 0.05
+"""A cell turns rigidly with the drum when each of its nodes moves within this share of the rim speed ω R of the
+drum's rigid motion at that node."""
+YIELDED_FACTOR = 0.99
+"""A cell is on the yield surface when its plastic factor α = ‖s‖/‖s_trial‖ is below this."""
+
+
+def rigid_bulk_plastic_share(step, drum, t: float, radius: float) -> float:
+    """Area share of the rigidly turning charge that is on the yield surface, in [0, 1]; NaN while no cell turns
+    rigidly (at rest, during the first instants of the ramp). Collective.
+
+    A rigid rotation strains nothing, so this share measures how far the stress update is from objective (the
+    bulk lifted with the drum should stay elastic, tests/test_objectivity.py guards the update itself).
+    """
+    owned = step.num_owned_cells
+    nodes = step.cell_nodes[:owned]
+    positions = step.msh.geometry.x[:, :2]
+    deviation = np.linalg.norm(step.nodal_velocity() - drum.body_velocity(positions, t), axis=1)
+    rigid = np.all(deviation[nodes] <= RIGID_SPEED_SHARE * abs(drum.angular_velocity(t)) * radius, axis=1)
+    area = np.abs(step.signed_areas()[:owned])
+    yielded = step.plastic_factor.x.array[:owned] < YIELDED_FACTOR
+    rigid_area, yielded_area = step.comm.allreduce(np.array([area[rigid].sum(), area[rigid & yielded].sum()]),
+                                                   op=MPI.SUM)
+    return float(yielded_area / rigid_area) if rigid_area > 0.0 else float("nan")
 
 
 def charge_state(step, t: float, mass: float, depth: float, gravity: float, rods=None) -> dict:

@@ -70,6 +70,8 @@ def steady_revolution(history: list[dict], plan: dict, lifters: int, mass: float
     t = np.array([row["time_s"] for row in rows])
     column = {key: np.array([row[key] for row in rows], dtype=float)
               for key in (*TORQUES, "drum_speed_rad_s", "repose_angle_deg")}
+    rigid_share = np.array([row.get("rigid_bulk_plastic_share", np.nan) for row in rows], dtype=float)
+    rigid_share_mean = float(np.nanmean(rigid_share)) if np.any(np.isfinite(rigid_share)) else float("nan")
     means = {key: _time_mean(t, column[key]) for key in TORQUES}
     tractions = means["torque_tractions_nm"]
     power = _time_mean(t, column["torque_tractions_nm"] * column["drum_speed_rad_s"])
@@ -91,6 +93,7 @@ def steady_revolution(history: list[dict], plan: dict, lifters: int, mass: float
         / abs(means["torque_energy_nm"]),
         "torque_std_nm": float(np.nanstd(column["torque_tractions_nm"])),
         "repose_angle_deg": repose,
+        "rigid_bulk_plastic_share": rigid_share_mean,
         "torque_repose_nm": repose_torque,
         "power_repose_w": repose_torque * plan["omega_rad_s"],
         "torque_period_s": period,
