@@ -206,8 +206,15 @@ def strain_increment(grad_du: npt.ArrayLike) -> Array:
     (guarded by tests/test_objectivity.py). A uniaxial stretch e gives e/(1 + e/2).
     """
     grad = np.asarray(grad_du, dtype=float)
-    midpoint = np.eye(3) + 0.5 * grad
-    return from_tensor(grad @ np.linalg.inv(midpoint))
+    # M = I + ½∇Δu is block-diagonal (in-plane 2×2, hoop 1×1): invert it in closed form.
+    a, b = 1.0 + 0.5 * grad[..., 0, 0], 0.5 * grad[..., 0, 1]
+    c, d = 0.5 * grad[..., 1, 0], 1.0 + 0.5 * grad[..., 1, 1]
+    det = a * d - b * c
+    inverse = np.zeros_like(grad)
+    inverse[..., 0, 0], inverse[..., 0, 1] = d / det, -b / det
+    inverse[..., 1, 0], inverse[..., 1, 1] = -c / det, a / det
+    inverse[..., 2, 2] = 1.0 / (1.0 + 0.5 * grad[..., 2, 2])
+    return from_tensor(grad @ inverse)
 
 
 def _is_gradient(increment: Array) -> bool:
