@@ -118,8 +118,10 @@ def _fit(times: list[float], values: list[float]) -> float:
     return sum((t - mt) * (v - mv) for t, v in zip(times, values)) / den if den > 0 else float("nan")
 
 
-def steadiness(rows: list[dict], open_time: float) -> dict:
-    """The summary's fit window (second half of the discharge) and the rates fitted to each half of it."""
+def steadiness(rows: list[dict], open_time: float, copies: int = 1) -> dict:
+    """The summary's fit window (second half of the discharge) and the whole silo's rates fitted to each half of
+    it, m³/s: `rows` are timeseries.csv's (the solved domain), `copies` of which make the silo (2 in plane strain,
+    the half of a slot silo)."""
     after = [r for r in rows if r["time_s"] > open_time + 1e-9]
     if len(after) < 8:
         return {}
@@ -127,7 +129,7 @@ def steadiness(rows: list[dict], open_time: float) -> dict:
     late = [r for r in after if r["time_s"] >= t0 + 0.5 * (t1 - t0)]
     middle = late[0]["time_s"] + 0.5 * (late[-1]["time_s"] - late[0]["time_s"])
     halves = [[r for r in late if r["time_s"] <= middle], [r for r in late if r["time_s"] >= middle]]
-    rates = [_fit([r["time_s"] for r in h], [r["discharged_volume_m3"] for r in h]) for h in halves]
+    rates = [copies * _fit([r["time_s"] for r in h], [r["discharged_volume_m3"] for r in h]) for h in halves]
     return {"fit_window_s": [late[0]["time_s"], late[-1]["time_s"]], "fit_points": len(late),
             "rate_first_half_m3_s": rates[0], "rate_second_half_m3_s": rates[1],
             "half_to_half_change_rel": (rates[1] - rates[0]) / rates[0] if rates[0] else float("nan")}
@@ -165,6 +167,8 @@ def breakdown(summary_path: Path, label: str, kind: str, extra: dict | None = No
     open_time = case.get("silo", {}).get("outlet_open_time",
                                          (summary.get("confinement") or {}).get("time_s", float("nan")))
     mesh = case.get("mesh", {})
+    model = summary.get("model") or case.get("case", {}).get("model", "axisymmetric")
+    copies = 1 if model == "axisymmetric" else 2         # plane strain: the half of a slot silo
     rate = summary.get("volume_flow_rate_m3_s", float("nan"))
     band = summary.get("beverloo_band_m3_s", [float("nan")] * 2)
     record = {
@@ -182,7 +186,7 @@ def breakdown(summary_path: Path, label: str, kind: str, extra: dict | None = No
         "in_beverloo_band": bool(band[0] <= rate <= band[1]) if rate == rate else None,
         "discharged_volume_m3": summary.get("discharged_volume_m3"),
         "volume_change_rel": summary.get("volume_change_rel"),
-        "steadiness": steadiness(rows, open_time) if rows and open_time == open_time else {},
+        "steadiness": steadiness(rows, open_time, copies) if rows and open_time == open_time else {},
     }
     record.update(extra or {})
     return record

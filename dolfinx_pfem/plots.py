@@ -135,24 +135,33 @@ def _settling_figure(path, history):
     return path.name
 
 
+def volume_unit(case) -> str:
+    """Unit of the whole silo's volumes: m³, or m³ per metre of slot length (m³/m) in plane strain."""
+    return "m³" if case.model == "axisymmetric" else "m³/m"
+
+
 def silo_discharge(outdir: Path, case, history, profiles, summary) -> list[str]:
-    """Figures of the discharge (rank 0 draws): discharged volume against the Beverloo band, maximum velocity
-    (paper Fig. 8), and wall and material pressure along the wall at the opening and during the flow (Fig. 10)."""
+    """Figures of the discharge (rank 0 draws): the whole silo's discharged volume against the Beverloo band,
+    maximum velocity (paper Fig. 8), and wall and material pressure along the wall at the opening and during the
+    flow (Fig. 10). `history` rows are the solved domain's (`silo_report.symmetry_copies` of it make the silo)."""
+    from dolfinx_pfem.scenes.silo_report import symmetry_copies
+
     opening = case.silo.outlet_open_time
     after = [row for row in history if row["time_s"] >= opening - 1e-9]
     if len(after) < 2:
         return []
     names = []
+    copies, unit = symmetry_copies(case.model), volume_unit(case)
     t = np.array([row["time_s"] for row in after])
-    out = np.array([row["discharged_volume_m3"] for row in after])
+    out = copies * np.array([row["discharged_volume_m3"] for row in after])
     low, high = summary["beverloo_band_m3_s"]
     fig, ax = plt.subplots(figsize=(6, 4.2))
     ax.plot(t, out, "b.-", label="discharged (outlet sink)")
     ax.fill_between(t, low * (t - opening), high * (t - opening), color="0.8", label="Beverloo band, from the opening")
     rate = summary["volume_flow_rate_m3_s"]
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("discharged volume [m³]")
-    ax.set_title(f"{case.name}: steady rate {rate:.3g} m³/s; Beverloo {low:.3g}–{high:.3g}", fontsize=10)
+    ax.set_ylabel(f"discharged volume [{unit}]")
+    ax.set_title(f"{case.name}: steady rate {rate:.3g} {unit}/s; Beverloo {low:.3g}–{high:.3g}", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
@@ -176,8 +185,9 @@ def silo_discharge(outdir: Path, case, history, profiles, summary) -> list[str]:
     chosen = [chosen[i] for i in np.unique(np.linspace(0, len(chosen) - 1, min(5, len(chosen))).astype(int))]
     fig, (left, right) = plt.subplots(1, 2, figsize=(9, 5.5), sharey=True)
     for (time_s, z, wall, material), colour in zip(chosen, plt.cm.viridis(np.linspace(0, 0.9, len(chosen)))):
-        volume = np.interp(time_s, [row["time_s"] for row in history], [row["discharged_volume_m3"] for row in history])
-        label = f"t = {time_s:.2f} s, {volume:.3g} m³ out"
+        volume = copies * np.interp(time_s, [row["time_s"] for row in history],
+                                    [row["discharged_volume_m3"] for row in history])
+        label = f"t = {time_s:.2f} s, {volume:.3g} {unit} out"
         left.plot(material / 1e3, z, color=colour, label=label)
         right.plot(wall / 1e3, z, color=colour, label=label)
     left.set_xlabel("material pressure −p at the wall [kPa]")
@@ -198,9 +208,9 @@ def silo_discharge(outdir: Path, case, history, profiles, summary) -> list[str]:
 def silo_markers(outdir: Path, case, volumes, positions, snapshots) -> list[str]:
     """Marker layers at the snapshot volumes (paper Figs. 3, 5, 6: 1, 5, 10, 15, 17, 20 m³ of 20 m³); rank 0.
 
-    `volumes` (T,) discharged volume per output row, `positions` (T, levels, per level, 2), `snapshots`
-    [(target volume, row)] from `silo_report.snapshot_indices`. The initial heights of the 2nd and 4th
-    levels are drawn dotted red, as in the paper.
+    `volumes` (T,) the whole silo's discharged volume per output row, `positions` (T, levels, per level, 2),
+    `snapshots` [(target volume, row)] from `silo_report.snapshot_indices`. The initial heights of the 2nd and
+    4th levels are drawn dotted red, as in the paper.
     """
     if not snapshots:
         return []
@@ -216,7 +226,7 @@ def silo_markers(outdir: Path, case, volumes, positions, snapshots) -> list[str]
         ax.set_xlim(0, radius)
         ax.set_ylim(-0.1 * case.silo.fill_height, 1.05 * case.silo.fill_height)
         ax.set_aspect("equal")
-        ax.set_title(f"{volumes[row]:.3g} m³", fontsize=9)
+        ax.set_title(f"{volumes[row]:.3g} {volume_unit(case)}", fontsize=9)
         ax.set_xlabel("r [m]" if case.model == "axisymmetric" else "x [m]")
     np.atleast_1d(axes)[0].set_ylabel("height [m]")
     fig.suptitle(f"{case.name}: marker layers during the discharge")
@@ -258,7 +268,7 @@ def silo_marker_trajectories(outdir: Path, case, positions, snapshots, opening_r
 def silo_velocity_fields(outdir: Path, case, fields, threshold: float = 0.1) -> list[str]:
     """Paper Fig. 7: material faster than `threshold` (m/s) dark, slower light, at each snapshot; rank 0.
 
-    `fields`: [(discharged volume m³, vertices (n, 2), triangles (m, 3), speed (n,))].
+    `fields`: [(the whole silo's discharged volume, vertices (n, 2), triangles (m, 3), speed (n,))].
     """
     if not fields:
         return []
@@ -273,7 +283,7 @@ def silo_velocity_fields(outdir: Path, case, fields, threshold: float = 0.1) -> 
         top = max(float(speed.max()), threshold) * 1.01 + 1e-12
         ax.tricontourf(tri, speed, levels=[0.0, threshold, top], colors=["#f2e6c9", "#3b2a1a"])
         ax.set_aspect("equal")
-        ax.set_title(f"{volume:.3g} m³", fontsize=9)
+        ax.set_title(f"{volume:.3g} {volume_unit(case)}", fontsize=9)
         ax.set_xlabel("r [m]" if mirror else "x [m]")
     np.atleast_1d(axes)[0].set_ylabel("height [m]")
     fig.suptitle(f"{case.name}: speed above {threshold:g} m/s dark, below light")

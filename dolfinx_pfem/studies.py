@@ -208,13 +208,14 @@ def last_wall_profile(outdir: Path):
             table["material_pressure_pa"][last][order])
 
 
-def marker_lines(outdir: Path):
+def marker_lines(outdir: Path, model: str):
     """Marker positions of the first and last output times of `markers.csv`: two arrays (levels, per level, 2)
-    (NaN for markers that have left), and the discharged volume at the last time."""
-    from dolfinx_pfem.scenes.silo_report import read_markers
+    (NaN for markers that have left), and the whole silo's discharged volume at the last time, m³ (per metre of
+    slot length for `model` plane_strain: twice the solved half's)."""
+    from dolfinx_pfem.scenes.silo_report import read_markers, symmetry_copies
 
     _, volumes, positions = read_markers(Path(outdir) / "markers.csv")
-    return positions[0], positions[-1], float(volumes[-1])
+    return positions[0], positions[-1], symmetry_copies(model) * float(volumes[-1])
 
 
 def hydrostatic_deviation(z, pressure, rho_g: float, height: float, bottom_share: float = HYDROSTATIC_BOTTOM_SHARE,
@@ -475,11 +476,13 @@ def _markers_figure(study, outdir, done) -> str:
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from dolfinx_pfem.plots import volume_unit
+
     silo = done[0][2].silo
     panel = max(1.3, 5.0 * (1.1 * 0.5 * silo.diameter) / (1.15 * silo.fill_height) + 0.35)  # equal-aspect panels
     fig, axes = plt.subplots(1, len(done), figsize=(panel * len(done) + 1.0, 5.6), sharey=True, squeeze=False)
     for ax, (label, value, case, summary, rundir) in zip(axes[0], done):
-        first, last, volume = marker_lines(rundir)
+        first, last, volume = marker_lines(rundir, case.model)
         for k in range(first.shape[0]):
             ax.axhline(np.nanmean(first[k, :, 1]), color="0.6", lw=0.6, ls=":")
         for line in last:
@@ -488,7 +491,7 @@ def _markers_figure(study, outdir, done) -> str:
         ax.set_xlim(-0.05, 0.5 * case.silo.diameter * 1.05)
         ax.set_ylim(-0.05 * case.silo.fill_height, 1.1 * case.silo.fill_height)
         ax.set_aspect("equal")
-        ax.set_title(f"{_value_text(study, value)}\n{volume:.3g} m³ out", fontsize=9)
+        ax.set_title(f"{_value_text(study, value)}\n{volume:.3g} {volume_unit(case)} out", fontsize=9)
         ax.set_xlabel("r [m]" if case.model == "axisymmetric" else "x [m]")
     axes[0][0].set_ylabel("height [m]")
     fig.suptitle(f"{study.name}: marker layers at the end of each run (dotted: initial levels)", fontsize=10)
@@ -553,17 +556,22 @@ def _flow_rate_figure(study, outdir, done) -> str:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from dolfinx_pfem.scenes.silo import beverloo_band
+    from dolfinx_pfem.plots import volume_unit
+    from dolfinx_pfem.scenes import silo
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
     rates = [_get(summary, "volume_flow_rate_m3_s") for _, _, _, summary, _ in done]
     case0 = done[0][2]
     axisymmetric = case0.model == "axisymmetric"
+    beverloo_band = silo.beverloo_band
+    (c_low, c_high), (k_low, k_high) = ((silo.BEVERLOO_CIRCULAR_C, silo.BEVERLOO_CIRCULAR_K) if axisymmetric
+                                        else (silo.BEVERLOO_SLOT_C, silo.BEVERLOO_SLOT_K))
     if study.key == "silo.outlet_diameter":
         diameters = np.array([value for _, value, *_ in done])
         grid = np.linspace(0.8 * diameters.min(), 1.2 * diameters.max(), 60)
         band = np.array([beverloo_band(d, case0.gravity, axisymmetric) for d in grid])
-        ax.fill_between(grid, band[:, 0], band[:, 1], color="0.82", label="Beverloo band (C 0.45-0.65, k 0-1.5)")
+        ax.fill_between(grid, band[:, 0], band[:, 1], color="0.82",
+                        label=f"Beverloo band (C {c_low:g}-{c_high:g}, k {k_low:g}-{k_high:g})")
         ax.plot(diameters, rates, "bo-", label="PFEM (steady rate)")
         ax.set_xlabel("outlet diameter D_o = 2R [m]")
     else:
@@ -573,7 +581,7 @@ def _flow_rate_figure(study, outdir, done) -> str:
         ax.axhspan(low, high, color="0.82", label=f"Beverloo band, D_o = {lows[0]:g} m")
         ax.plot(x, rates, "bo-", label="PFEM (steady rate)")
         ax.set_xlabel(_x_label(study))
-    ax.set_ylabel("volume flow rate [m³/s]")
+    ax.set_ylabel(f"volume flow rate of the whole silo [{volume_unit(case0)}/s]")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)

@@ -24,6 +24,41 @@ def test_marker_weights_are_the_ring_areas():
     assert silo_report.marker_weights(r, axisymmetric=False)[r < 0.5 * R].sum() == pytest.approx(0.5, abs=3e-3)
 
 
+def test_marker_areas_partition_the_cross_section():
+    """Five markers 0.5 m apart on a 2 m radius: each stands for the annulus between the midpoints to its
+    neighbours, 2π ∫ r dr = π (b² − a²): the axis marker the disc of radius w₀ = 0.25 m (2π · ½ w₀² = π w₀²),
+    the wall marker the annulus 1.75-2 m; together π R² = 4π m²."""
+    r = np.array([0.0, 0.5, 1.0, 1.5, 2.0])
+    assert silo_report.marker_weights(r, axisymmetric=True) == pytest.approx([1 / 64, 1 / 8, 1 / 4, 3 / 8, 15 / 64],
+                                                                             rel=1e-14)
+    areas = silo_report.marker_areas(r, axisymmetric=True)
+    assert areas == pytest.approx(np.pi * np.array([0.0625, 0.5, 1.0, 1.5, 0.9375]), rel=1e-14)
+    assert areas.sum() == pytest.approx(4.0 * np.pi, rel=1e-14)
+    # Uneven spacing: the annuli still tile the disc, and the axis marker still stands for the disc r < w₀.
+    r = np.array([0.0, 0.2, 1.2, 2.0])
+    areas = silo_report.marker_areas(r, axisymmetric=True)
+    assert areas == pytest.approx(np.pi * np.array([0.01, 0.48, 2.07, 1.44]), rel=1e-14)
+    # Plane strain: widths per metre of depth, the axis marker 0.1 m, together the half-width 2 m.
+    assert silo_report.marker_areas(r, axisymmetric=False) == pytest.approx([0.1, 0.6, 0.9, 0.4], rel=1e-14)
+
+
+def test_stagnant_fraction_is_the_area_outside_the_moving_core():
+    """41 markers 0.05 m apart; those with r ≤ 0.95 m fall, the rest stay: the stagnant area is the annulus
+    outside the midpoint 0.975 m, 1 − 0.975²/2² of the disc (0.76234375), and 1 − 0.975/2 of the width in
+    plane strain (0.5125)."""
+    initial = layers(levels=1)
+    final = initial.copy()
+    final[0, :20, 1] -= 1.0
+    assert silo_report.stagnant_fraction(initial, final, 1.0, AREA, True) == pytest.approx([0.76234375], rel=1e-12)
+    assert silo_report.stagnant_fraction(initial, final, 1.0, 2 * R, False) == pytest.approx([0.5125], rel=1e-12)
+
+
+def test_whole_silo_cross_section():
+    """π R² for the cylinder; the full width 2R per metre of slot length for the plane slot silo."""
+    assert silo_report.cross_section(2.0, axisymmetric=True) == pytest.approx(4.0 * np.pi)
+    assert silo_report.cross_section(2.0, axisymmetric=False) == 4.0
+
+
 def test_plug_flow_has_no_stagnant_marker():
     initial = layers()
     discharged = 1.0

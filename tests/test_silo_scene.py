@@ -24,6 +24,50 @@ TINY = ["silo.diameter=1.0", "silo.fill_height=1.0", "silo.outlet_diameter=0.2",
         "mesh.size=0.1", "mesh.fine_size=0.05", "time.end=0.3", "silo.outlet_open_time=0.3", "output.every=0.1"]
 
 
+def _discharge_of_half_a_slot_silo(model):
+    """discharge_summary of a synthetic run: the gate opens at 0.3 s and the solved domain loses 0.02 m³/s
+    (m² s⁻¹ per metre of depth in plane strain) until 0.7 s, 0.008 in all; the domain holds 0.5 at the end."""
+    from types import SimpleNamespace
+
+    from dolfinx_pfem.pfem import VolumeLedger
+    from dolfinx_pfem.scenes import silo
+
+    case = load_case("silo-quick", TINY + [f"case.model={model}", "material.density=2000.0"])
+    times = 0.3 + 0.05 * np.arange(9)
+    history = [{"time_s": t, "discharged_volume_m3": 0.02 * (t - 0.3), "max_velocity_m_s": 1.0,
+                "max_penetration_m": 1e-5} for t in times]
+    domain = SimpleNamespace(ledger=VolumeLedger(initial=0.508, sinks=0.008), step=SimpleNamespace(volume=lambda: 0.5))
+    return silo.discharge_summary(case, domain, history)
+
+
+def test_plane_strain_summary_reports_the_whole_slot_silo():
+    """The plane-strain domain is the half x ≥ 0 of the slot silo: the whole silo loses twice the half's
+    0.02 m³/s per metre, 0.04 m³ s⁻¹ m⁻¹ (80 kg s⁻¹ m⁻¹ at 2000 kg/m³), 0.016 m³/m in all; the axisymmetric
+    (r, z) section stands for the whole revolution already."""
+    whole = _discharge_of_half_a_slot_silo("plane_strain")
+    assert whole["volume_flow_rate_m3_s"] == pytest.approx(0.04, rel=1e-9)
+    assert whole["mass_flow_rate_kg_s"] == pytest.approx(80.0, rel=1e-9)
+    assert whole["discharged_volume_m3"] == pytest.approx(0.016, rel=1e-12)
+    ledger = whole["volume_ledger"]
+    assert (ledger["initial_m3"], ledger["current_m3"], ledger["removed_through_sinks_m3"]) == \
+        pytest.approx((1.016, 1.0, 0.016), rel=1e-12)
+    revolved = _discharge_of_half_a_slot_silo("axisymmetric")
+    assert revolved["volume_flow_rate_m3_s"] == pytest.approx(0.02, rel=1e-9)
+    assert revolved["mass_flow_rate_kg_s"] == pytest.approx(40.0, rel=1e-9)
+    assert revolved["discharged_volume_m3"] == pytest.approx(0.008, rel=1e-12)
+
+
+def test_beverloo_bands_of_the_slot_and_the_circular_outlet():
+    """D = 0.24 m, d = 13 mm, g = 9.81 m/s², by hand. Slot (per metre of slot length), C √g (D − k d)^{3/2} with
+    C 1.0-1.1, k 1.4-2.9: 1.0 · 3.1321 · 0.2023^{3/2} = 0.28499 to 1.1 · 3.1321 · 0.2218^{3/2} = 0.35989 m³ s⁻¹ m⁻¹.
+    Circular, C √g (D − k d)^{5/2} with C 0.45-0.65, k 0-1.5: 0.45 · 3.1321 · 0.2205^{5/2} = 0.032179 to
+    0.65 · 3.1321 · 0.24^{5/2} = 0.057448 m³/s."""
+    from dolfinx_pfem.scenes.silo import beverloo_band
+
+    assert beverloo_band(0.24, 9.81, axisymmetric=False) == pytest.approx((0.28499, 0.35989), rel=1e-4)
+    assert beverloo_band(0.24, 9.81, axisymmetric=True) == pytest.approx((0.032179, 0.057448), rel=1e-4)
+
+
 # The implicit scheme's stick/slip path under MPI depends on round-off (MUMPS): identical `mpirun -n 2` runs gave
 # floor + wall = 0.9994, 1.0145 and 0.978 of the weight (still settling at 0.3 s), so it is checked serially only.
 @pytest.mark.parametrize("scheme", ["implex", pytest.param("implicit", marks=pytest.mark.serial)])
@@ -101,9 +145,13 @@ def test_tiny_silo_discharges_through_the_outlet(discharge):
     vertices, triangles, _ = silo_report.read_snapshot(silo_report.snapshot_files(outdir)[-1])
     assert len(vertices) == int(silo_report.read_table(outdir / "timeseries.csv")["nodes"][-1])
     assert len(np.unique(np.sort(triangles, axis=1), axis=0)) == len(triangles)
+    # b1 = 1 flows as a funnel: the bottom layer stays mostly beside the outlet (measured 0.79), the share left
+    # behind shrinks level by level upwards, and the top layer descends whole.
     fractions = summary["stagnant_fraction"]
-    assert len(fractions) == case.output.markers and all(0.0 <= f <= 1.0 for f in fractions)
-    assert summary["flow_pattern"] in ("funnel flow", "mass flow")
+    assert len(fractions) == case.output.markers
+    assert summary["flow_pattern"] == "funnel flow"
+    assert fractions[0] > 0.5 and fractions[-1] == 0.0
+    assert all(lower >= upper for lower, upper in zip(fractions, fractions[1:])), fractions
     # `dolfinx-pfem report DIR` recomputes the same results from the files alone.
     if MPI.COMM_WORLD.rank == 0:
         written = json.loads((outdir / "summary.json").read_text())
@@ -124,6 +172,20 @@ def test_tiny_silo_discharges_through_the_outlet(discharge):
     assert abs(summary["volume_change_rel"]) < 0.01
     assert summary["confinement"]["time_s"] == pytest.approx(0.3)
     assert summary["max_penetration_m"] < 4e-4, "1 % of the 4 cm outlet cells (measured 4e-5 m)"
+
+
+def test_tiny_silo_flow_rate_against_beverloo(tmp_path_factory):
+    """The tiny discharge run to 1 s with outputs every 0.05 s (the fit window 0.65-1 s: material reaches the sink
+    from ~0.55 s). Its effective Beverloo coefficient C = Q/(√g D^{5/2}) (D = 0.24 m: √g D^{5/2} = 0.088393 m³/s)
+    was measured 0.44 here and 0.51 on silo-quick; C 0.35-0.60 gives 0.0309-0.0530 m³/s, which a rate off by a
+    factor of 2 either way leaves."""
+    comm = MPI.COMM_WORLD
+    outdir = Path(comm.bcast(str(tmp_path_factory.mktemp("rate")) if comm.rank == 0 else None, root=0))
+    case = load_case("silo-quick", DISCHARGE + ["time.end=1.0", "output.every=0.05", "output.fields=false",
+                                                "output.figures=false"])
+    summary = scenes.run(case, outdir)
+    assert 0.0309 < summary["volume_flow_rate_m3_s"] < 0.0530
+    assert summary["mass_flow_rate_kg_s"] == pytest.approx(2300.0 * summary["volume_flow_rate_m3_s"], rel=1e-12)
 
 
 def test_interrupted_discharge_resumes_to_the_same_results(discharge, shared_tmp, monkeypatch):
@@ -162,17 +224,27 @@ def test_interrupted_discharge_resumes_to_the_same_results(discharge, shared_tmp
     assert 0.32 < resumed_at < 0.35
     times = silo_report.read_table(shared_tmp / "timeseries.csv")["time_s"]
     assert np.all(np.diff(times) > 0), "no row twice"
+    # One process is deterministic to the last digit, so everything after the resume must match. Under mpirun,
+    # two identical uninterrupted runs of this case already part once the outlet opens (t > 0.5 s): MUMPS's
+    # parallel round-off is amplified by the contact stick/slip switches (measured at 0.6 s: 2.6e-3 against
+    # 1.4e-3 m³ discharged). There the rows up to the opening must match every digit.
+    deterministic = MPI.COMM_WORLD.size == 1
     if MPI.COMM_WORLD.rank == 0:
         reference_rows = (reference_dir / "timeseries.csv").read_text().splitlines()
         rows = (shared_tmp / "timeseries.csv").read_text().splitlines()
-        assert rows == reference_rows
-        for table in ("wall_pressure.csv", "markers.csv"):
-            assert (shared_tmp / table).read_text() == (reference_dir / table).read_text(), table
+        assert len(rows) == len(reference_rows)
+        before_opening = 1 + int(np.sum(times <= 0.5 + 1e-9))
+        assert rows[:before_opening] == reference_rows[:before_opening]
+        if deterministic:
+            assert rows == reference_rows
+            for table in ("wall_pressure.csv", "markers.csv"):
+                assert (shared_tmp / table).read_text() == (reference_dir / table).read_text(), table
         assert len(silo_report.snapshot_files(shared_tmp)) == len(rows) - 1
-    for key in ("steps", "remeshes", "nodes"):
-        assert summary[key] == reference[key], key
-    for key in ("discharged_volume_m3", "volume_flow_rate_m3_s", "volume_change_rel", "max_velocity_m_s"):
-        assert summary[key] == pytest.approx(reference[key], rel=1e-9, abs=1e-15, nan_ok=True), key
+    if deterministic:
+        for key in ("steps", "remeshes", "nodes"):
+            assert summary[key] == reference[key], key
+        for key in ("discharged_volume_m3", "volume_flow_rate_m3_s", "volume_change_rel", "max_velocity_m_s"):
+            assert summary[key] == pytest.approx(reference[key], rel=1e-9, abs=1e-15, nan_ok=True), key
     assert not (shared_tmp / checkpoint.NAME).exists()
 
 

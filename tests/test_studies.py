@@ -8,7 +8,9 @@ the hydrostatic ρ g (H − z) as κ grows (ν → 1/2): κ = 60 MPa (ν 0.44, K
 """
 
 import csv
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -139,10 +141,35 @@ def test_mini_friction_study_with_a_discharge(shared_tmp):
     assert [float(r["b1"]) for r in rows] == [0.85, 1.0]
     for row in rows:
         assert float(row["volume_flow_rate_m3_s"]) > 0 and float(row["discharged_volume_m3"]) > 0
-        assert float(row["beverloo_low_m3_s"]) < float(row["beverloo_high_m3_s"])
-        fractions = [float(row[f"stagnant_fraction_L{k}"]) for k in (1, 2, 3)]
-        assert all(0.0 <= f <= 1.0 for f in fractions), fractions
-        assert float(row["mean_stagnant_fraction"]) == pytest.approx(np.mean(fractions), abs=1e-5)
+        # Beverloo for the 0.24 m circular outlet, by hand (test_silo_scene.py): 0.032179-0.057448 m³/s.
+        assert (float(row["beverloo_low_m3_s"]), float(row["beverloo_high_m3_s"])) == \
+            pytest.approx((0.032179, 0.057448), rel=1e-4)
+        run = json.loads((out / f"b1-{float(row['b1']):.2f}" / "summary.json").read_text())   # the table: 6 digits
+        assert float(row["volume_flow_rate_m3_s"]) == pytest.approx(run["volume_flow_rate_m3_s"], rel=1e-5)
+        assert [float(row[f"stagnant_fraction_L{k}"]) for k in (1, 2, 3)] == \
+            pytest.approx(run["stagnant_fraction"], rel=1e-5, abs=1e-6)
+
+
+def test_discharge_row_from_a_summary():
+    """A silo-friction row from a made-up summary: the values are copied, the band split in two columns, the mean
+    stagnant fraction of 0.9, 0.3, 0.0 is 0.4, and a level without a fraction (nothing discharged) leaves the mean
+    undefined."""
+    from dolfinx_pfem.config import load_case
+
+    study = studies.STUDIES["silo-friction"]
+    case = load_case("silo-quick", ["output.markers=3"])
+    summary = {"volume_flow_rate_m3_s": 0.05, "mass_flow_rate_kg_s": 115.0, "beverloo_band_m3_s": [0.03, 0.06],
+               "discharged_volume_m3": 0.02, "max_velocity_m_s": 2.0, "stagnant_fraction": [0.9, 0.3, 0.0],
+               "bottom_wall_pressure_rise_rel": 0.5, "confinement": {"lateral_pressure_ratio": 0.8},
+               "wall_time_s": 10.0, "steps": 100, "nodes": 500}
+    row = studies.headline(study, 1.0, case, summary, Path("."), "ok")
+    assert (row["b1"], row["volume_flow_rate_m3_s"], row["mass_flow_rate_kg_s"]) == (1.0, 0.05, 115.0)
+    assert (row["beverloo_low_m3_s"], row["beverloo_high_m3_s"]) == (0.03, 0.06)
+    assert [row[f"stagnant_fraction_L{k}"] for k in (1, 2, 3)] == [0.9, 0.3, 0.0]
+    assert row["mean_stagnant_fraction"] == pytest.approx(0.4, rel=1e-12)
+    assert row["lateral_pressure_ratio"] == 0.8 and row["status"] == "ok"
+    summary["stagnant_fraction"] = [0.9, float("nan"), 0.0]
+    assert math.isnan(studies.headline(study, 1.0, case, summary, Path("."), "ok")["mean_stagnant_fraction"])
 
 
 def test_mill_speed_study_plan():

@@ -17,7 +17,16 @@ measures and checks against theory:
 Then the gate opens and the fill discharges through the outlet, remeshed by PFEM; material that falls
 below the outlet leaves through a sink, tracked by the volume ledger. Passive markers on horizontal
 levels show the flow pattern; `silo_report` turns the run's files into the discharge results
-(stagnant fraction per level, the bottom pressure rise) and the flow-pattern figures.
+(stagnant fraction per level, the bottom pressure rise) and the flow-pattern figures. The steady flow
+rate is compared with Beverloo's law: Q = C √g (D − k d)^{5/2} for the circular outlet, and the
+2-D law W = C ρ_b √g (D − k d)^{3/2} per metre of slot length for the slot of full width D.
+
+Whole silo. The tables (`timeseries.csv`, `markers.csv`, `wall_pressure.csv`) hold the solved
+domain: in plane strain that is the half x ≥ 0 of the slot silo (symmetry at x = 0), per metre of
+depth. `summary.json` reports the whole silo in both models: its volumes, forces and flow rates are
+`silo_report.symmetry_copies` (2 in plane strain) times the solved domain's, per metre of slot
+length in plane strain (`solved_share_of_silo` records the factor's inverse); ratios are the same
+for either.
 
 A long run writes a checkpoint at a remesh every `[output] checkpoint_minutes` of wall time; `resume` continues
 an interrupted run from it, appending to the same files.
@@ -51,6 +60,19 @@ TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "kinetic_energy_j", "max_veloci
 WALL_PRESSURE_COLUMNS = ["time_s", "height_m", "wall_pressure_pa", "material_pressure_pa"]
 MARKER_COLUMNS = ["time_s", "discharged_volume_m3", "level", "index", "x_m", "y_m"]
 MARKERS_PER_LEVEL = 41
+
+#: Grain diameter d of the Beverloo bands, m.
+BEVERLOO_GRAIN_M = 0.013
+#: Beverloo's circular orifice, Q = C √g (D − k d)^{5/2}: the discharge coefficient C and the empty-annulus
+#: factor k over the ranges reported for cohesionless grains (Beverloo, Leniger & van de Velde, Chem. Eng. Sci.
+#: 15 (1961) 260; C ≈ 0.58, k ≈ 1.4 the usual fit).
+BEVERLOO_CIRCULAR_C = (0.45, 0.65)
+BEVERLOO_CIRCULAR_K = (0.0, 1.5)
+#: The 2-D law of a long slot of width D, W = C ρ_b √g (D − k d)^{3/2} per metre of slot length: C = 1.03 with
+#: k = 2.9 is the slot fit of Myers & Sellers (1978) as given in Nedderman, Statics and Kinematics of Granular
+#: Materials (1992), ch. 10; the band spans C 1.0-1.1 and k from Beverloo's 1.4 to that fit's 2.9.
+BEVERLOO_SLOT_C = (1.0, 1.1)
+BEVERLOO_SLOT_K = (1.4, 2.9)
 
 
 def resume(case: Case, outdir: Path) -> dict:
@@ -212,7 +234,8 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
 
     step = domain.step
     summary = {"scene": "silo", "model": case.model, "time_s": t, "steps": steps, "nodes": step.node_count(),
-               "remeshes": len(domain.reports), "stopped_because": stopped_because}
+               "remeshes": len(domain.reports), "stopped_because": stopped_because,
+               "solved_share_of_silo": 1.0 / silo_report.symmetry_copies(case.model)}
     summary["confinement"] = confinement
     summary.update(discharge_summary(case, domain, history))
     if confinement is not None:
@@ -248,9 +271,11 @@ def marker_levels(case: Case) -> list[float]:
 
 
 def discharge_summary(case: Case, domain: PfemDomain, history: list[dict]) -> dict:
-    """Discharge results: volume out, steady flow rate (linear fit over the second half of the discharge), the
-    Beverloo band for the outlet, the volume ledger."""
+    """Discharge results of the whole silo (per metre of slot length in plane strain): volume out, m³, the steady
+    volume flow rate (linear fit over the second half of the discharge), m³/s, and mass flow rate, kg/s, the
+    Beverloo band for the outlet, m³/s and kg/s, the volume ledger, m³. `history` rows are the solved domain's."""
     silo = case.silo
+    copies = silo_report.symmetry_copies(case.model)
     ledger = domain.ledger
     volume = domain.step.volume()
     after = [row for row in history if row["time_s"] > silo.outlet_open_time + 1e-9]
@@ -260,26 +285,34 @@ def discharge_summary(case: Case, domain: PfemDomain, history: list[dict]) -> di
         out = np.array([row["discharged_volume_m3"] for row in after])
         late = times >= times[0] + 0.5 * (times[-1] - times[0])
         if late.sum() >= 2:
-            rate = float(np.polyfit(times[late], out[late], 1)[0])
+            rate = copies * float(np.polyfit(times[late], out[late], 1)[0])
     low, high = beverloo_band(silo.outlet_diameter, case.gravity, case.model == "axisymmetric")
+    bulk_density = case.material.density
     return {
-        "discharged_volume_m3": ledger.sinks,
+        "discharged_volume_m3": copies * ledger.sinks,
         "volume_flow_rate_m3_s": rate,
-        "mass_flow_rate_kg_s": rate * case.material.density,
+        "mass_flow_rate_kg_s": rate * bulk_density,
         "beverloo_band_m3_s": [low, high],
+        "beverloo_band_kg_s": [low * bulk_density, high * bulk_density],
         "max_velocity_m_s": max((row["max_velocity_m_s"] for row in after), default=0.0),
         "max_penetration_m": max((row["max_penetration_m"] for row in history), default=0.0),
         "volume_change_rel": ledger.material_change(volume) / ledger.initial,
-        "volume_ledger": ledger.as_dict(volume),
+        "volume_ledger": {key: value if key.endswith("_rel") else copies * value
+                          for key, value in ledger.as_dict(volume).items()},
     }
 
 
-def beverloo_band(outlet_diameter: float, gravity: float, axisymmetric: bool, grain: float = 0.013):
-    """Beverloo's volume flow rate Q = C √g (D_o − k d)^{5/2} (circular outlet) over C = 0.45-0.65, k = 0-1.5,
-    grain d = 13 mm, m³/s (per metre of slot length for a plane slot: Q = C √g (W − k d)^{3/2})."""
-    exponent = 2.5 if axisymmetric else 1.5
+def beverloo_band(outlet_diameter: float, gravity: float, axisymmetric: bool, grain: float = BEVERLOO_GRAIN_M):
+    """Beverloo's volume flow rate over its coefficient ranges, (low, high): for the circular outlet of diameter
+    D, Q = C √g (D − k d)^{5/2}, m³/s, C and k over BEVERLOO_CIRCULAR_C, _K; for the slot of full width D (plane
+    strain), the 2-D law's W/ρ_b = C √g (D − k d)^{3/2}, m³ s⁻¹ per metre of slot length, over BEVERLOO_SLOT_C,
+    _K. `outlet_diameter` D and `grain` d in m, `gravity` g in m/s²."""
+    if axisymmetric:
+        coefficients, factors, exponent = BEVERLOO_CIRCULAR_C, BEVERLOO_CIRCULAR_K, 2.5
+    else:
+        coefficients, factors, exponent = BEVERLOO_SLOT_C, BEVERLOO_SLOT_K, 1.5
     rates = [c * np.sqrt(gravity) * max(outlet_diameter - k * grain, 0.0) ** exponent
-             for c in (0.45, 0.65) for k in (0.0, 1.5)]
+             for c in coefficients for k in factors]
     return float(min(rates)), float(max(rates))
 
 
@@ -314,7 +347,8 @@ def janssen_wall_pressure(depth, density_gravity: float, lateral_ratio: float, f
 
 
 def confinement_summary(case, step, history, profiles, volume0, comm) -> dict:
-    """Scalar results at the end of the confinement stage (the gate opens), with the balance and Janssen checks."""
+    """Scalar results at the end of the confinement stage (the gate opens), with the balance and Janssen checks;
+    volumes (m³), forces (N) and energy (J) of the whole silo, per metre of slot length in plane strain."""
     rho_g = case.material.density * case.gravity
     volume = step.volume()
     stress = step.cell_stress()
@@ -332,23 +366,24 @@ def confinement_summary(case, step, history, profiles, volume0, comm) -> dict:
     lateral_ratio = float(sums[0] / sums[1]) if sums[1] != 0 else float("nan")
     friction = case.silo.wall_friction
     hydraulic_radius = 0.5 * radius if case.model == "axisymmetric" else radius
+    copies = silo_report.symmetry_copies(case.model)
     summary = {
         "scene": "silo",
         "stage": "confinement (outlet closed)",
         "model": case.model,
         "time_s": history[-1]["time_s"] if history else 0.0,
         "nodes": step.node_count(),
-        "initial_volume_m3": volume0,
+        "initial_volume_m3": copies * volume0,
         "volume_change_rel": (volume - volume0) / volume0,
-        "weight_n": history[-1]["weight_n"] if history else float("nan"),
-        "bottom_force_n": history[-1]["bottom_force_n"] if history else float("nan"),
+        "weight_n": copies * history[-1]["weight_n"] if history else float("nan"),
+        "bottom_force_n": copies * history[-1]["bottom_force_n"] if history else float("nan"),
         "bottom_force_over_weight": history[-1]["bottom_force_n"] / history[-1]["weight_n"] if history else float("nan"),
-        "wall_friction_force_n": history[-1]["wall_friction_force_n"] if history else float("nan"),
+        "wall_friction_force_n": copies * history[-1]["wall_friction_force_n"] if history else float("nan"),
         "wall_force_over_weight": (history[-1]["wall_friction_force_n"] / history[-1]["weight_n"]
                                    if history else float("nan")),
         "wall_friction": friction,
         "hydraulic_radius_m": hydraulic_radius,
-        "kinetic_energy_j": history[-1]["kinetic_energy_j"] if history else float("nan"),
+        "kinetic_energy_j": copies * history[-1]["kinetic_energy_j"] if history else float("nan"),
         "max_velocity_m_s": max((row["max_velocity_m_s"] for row in history), default=0.0),
         "settled_height_m": height_now,
         "lateral_pressure_ratio": lateral_ratio,

@@ -4,12 +4,17 @@ Everything here works from the files a run writes (`markers.csv`, `wall_pressure
 `timeseries.csv`, the VTK `fields*.pvtu` snapshots), so a finished run can be re-reported
 (`dolfinx-pfem report DIR`) without simulating again. Pressures are positive in compression.
 
+Whole silo. The files hold the solved domain: the (r, z) half-plane, which stands for the whole
+revolution, or in plane strain the half x ≥ 0 of the slot silo, per metre of depth. The results here
+are the whole silo's: the discharged volumes of a plane slot silo are `symmetry_copies` = 2 times
+the half's, per metre of slot length.
+
 Flow pattern. A marker is *stagnant* when it has moved less than `STAGNANT_SHARE` of the plug-flow
 descent since the gate opened, the plug-flow descent being the discharged volume over the silo's
 cross-section (the distance every marker would have fallen in perfect mass flow). A marker that
 left through the outlet moved. The stagnant fraction of a level weighs its markers by the area
-they stand for (ring area 2πr dr in axisymmetry, width dx in plane strain): 0 = the whole layer
-moves (mass flow), 1 = none of it does.
+they stand for (`marker_areas`: the annulus between the midpoints to its neighbours in axisymmetry,
+the strip between them in plane strain): 0 = the whole layer moves (mass flow), 1 = none of it does.
 """
 
 from __future__ import annotations
@@ -46,30 +51,42 @@ def read_markers(path: Path):
     return times, table["discharged_volume_m3"][first], positions
 
 
+def symmetry_copies(model: str) -> int:
+    """Copies of the solved domain that make up the whole silo: 1 in axisymmetry (the (r, z) section is revolved
+    whole), 2 in plane strain (the half x ≥ 0 of the slot silo and its mirror image)."""
+    return 1 if model == "axisymmetric" else 2
+
+
 def cross_section(radius: float, axisymmetric: bool) -> float:
-    """Silo cross-section, m² (π R²), or m per metre of slot length (half-width R) in plane strain."""
-    return np.pi * radius**2 if axisymmetric else radius
+    """The whole silo's cross-section: π R², m², or the full width 2R, m² per metre of slot length, in plane
+    strain."""
+    return np.pi * radius**2 if axisymmetric else 2.0 * radius
+
+
+def marker_areas(initial_r: np.ndarray, axisymmetric: bool) -> np.ndarray:
+    """Area each marker of a level stands for, from its initial abscissae r₀ < r₁ < … (m): the annulus between
+    the midpoints to its neighbours (the level's ends at the first and last markers), π (b² − a²) m², or in plane
+    strain the strip b − a, m² per metre of depth. They tile the level: an axis marker (r₀ = 0) with the half gap
+    w₀ = r₁/2 stands for the disc π w₀²."""
+    r = np.asarray(initial_r, dtype=float)
+    bounds = np.concatenate([r[:1], 0.5 * (r[1:] + r[:-1]), r[-1:]])
+    inner, outer = bounds[:-1], bounds[1:]
+    return np.pi * (outer**2 - inner**2) if axisymmetric else outer - inner
 
 
 def marker_weights(initial_r: np.ndarray, axisymmetric: bool) -> np.ndarray:
-    """Area each marker of a level stands for (trapezoid rule over its initial abscissae), normalised to 1."""
-    r = np.asarray(initial_r, dtype=float)
-    widths = np.zeros_like(r)
-    gaps = np.diff(r)
-    widths[:-1] += 0.5 * gaps
-    widths[1:] += 0.5 * gaps
-    weights = widths * (np.abs(r) if axisymmetric else 1.0)
-    if axisymmetric and r[0] == 0.0:    # the axis marker stands for the disc r < dr/4 (ring formula gives 0)
-        weights[0] = 0.25 * widths[0] ** 2
-    return weights / weights.sum()
+    """Share of the level's area each marker stands for (`marker_areas` normalised to 1)."""
+    areas = marker_areas(initial_r, axisymmetric)
+    return areas / areas.sum()
 
 
 def stagnant_fraction(initial: np.ndarray, final: np.ndarray, discharged: float, area: float,
                       axisymmetric: bool) -> list[float]:
     """Area share of each level's markers that moved less than STAGNANT_SHARE of the plug-flow descent.
 
-    `initial`, `final`: (levels, per level, 2) positions at the opening and at the end (NaN: left).
-    Returns NaN per level when nothing has been discharged (the pattern is undefined).
+    `initial`, `final`: (levels, per level, 2) positions at the opening and at the end, m (NaN: left);
+    `discharged` (m³) and `area` (m²) of the same silo, both whole or both per solved domain. Returns NaN per
+    level when nothing has been discharged (the pattern is undefined).
     """
     levels = initial.shape[0]
     if discharged <= 0.0:
@@ -172,6 +189,7 @@ def discharge_report(outdir: Path, case) -> dict:
     silo = case.silo
     axisymmetric = case.model == "axisymmetric"
     times, volumes, positions = read_markers(outdir / "markers.csv")
+    volumes = symmetry_copies(case.model) * volumes
     opening = int(np.searchsorted(times, silo.outlet_open_time * (1 - 1e-9)))
     opening = min(opening, times.size - 1)
     fractions = stagnant_fraction(positions[opening], positions[-1], float(volumes[-1] - volumes[opening]),
@@ -187,12 +205,14 @@ def discharge_report(outdir: Path, case) -> dict:
 
 def discharge_figures(outdir: Path, case) -> list[str]:
     """Marker layers, marker trajectories, velocity fields at the snapshots and the revolved 3-D view of the last
-    snapshot, from the run's files (rank 0 only); returns the written file names."""
+    snapshot, from the run's files (rank 0 only), labelled with the whole silo's discharged volume; returns the
+    written file names."""
     from dolfinx_pfem import plots
     from dolfinx_pfem.render3d import revolved_view
 
     silo = case.silo
     times, volumes, positions = read_markers(outdir / "markers.csv")
+    volumes = symmetry_copies(case.model) * volumes
     opening = min(int(np.searchsorted(times, silo.outlet_open_time * (1 - 1e-9))), times.size - 1)
     snapshots = snapshot_indices(volumes, opening) if volumes[-1] > volumes[opening] else []
     names = plots.silo_markers(outdir, case, volumes, positions, snapshots)
@@ -203,9 +223,9 @@ def discharge_figures(outdir: Path, case) -> list[str]:
     fields = [(volumes[row], *read_snapshot(files[row])) for _, row in snapshots]
     names += plots.silo_velocity_fields(outdir, case, fields)
     vertices, triangles, speed = read_snapshot(files[-1])
+    title = f"{case.name}: t = {times[-1]:.3g} s, {volumes[-1]:.3g} {plots.volume_unit(case)} discharged"
     view = revolved_view(outdir / "silo_3d.png", vertices, triangles, speed, "speed [m/s]",
-                         case.model == "axisymmetric",
-                         f"{case.name}: t = {times[-1]:.3g} s, {volumes[-1]:.3g} m³ discharged",
+                         case.model == "axisymmetric", title,
                          wall_radius=0.5 * silo.diameter, wall_height=silo.fill_height)
     return names + ([view] if view else [])
 
