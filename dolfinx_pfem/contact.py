@@ -15,6 +15,8 @@ nodes for the end of the step and sets the Impl-Ex state of the step:
   last step the factor β_T = min(1, μλ_n/|P̂_T|); for a new contact, tested against the predicted pressure
   λ̂ = −min(σ_NN,n + γ ĝ, 0), ĝ = g + Δt n·v_n, stick (β_T = 1) or Coulomb sliding μ times the step's own normal
   traction against the predicted slip (`_friction_state`).
+- the share χ of each node's boundary length in facets whose both ends are in contact (`_contact_share`): the
+  traction acts over that length only, so a free facet next to the last node of a contact zone carries none.
 
 What is lagged: the status, λ_n and the boundary stresses σ_NN, σ_Nτ come from the end of the last step; the slip
 is predicted from v_n. Nothing depends on the previous Δt, so a change of Δt leaves the mobilised friction at
@@ -80,7 +82,11 @@ class ContactLayer:
             active=fem.Function(Q, name="contact_active" + suffix),
             friction_factor=fem.Function(Q, name="friction_factor" + suffix),
             slide_direction=fem.Function(Q, name="slide_direction" + suffix),
-            penalty=penalty, young_modulus=young_modulus)
+            share=fem.Function(Q, name="contact_share" + suffix), penalty=penalty, young_modulus=young_modulus)
+        self.coefficients.share.x.array[:] = 1.0
+        # ∫_Γ a φ_i ds, exact for P1 a (2-point Gauss): the facets in contact at each node, `_contact_share`.
+        self.active_moment = fem.form(self.coefficients.active * ufl.TestFunction(Q)
+                                      * ufl.ds(domain=Q.mesh, metadata={"quadrature_degree": 2}))
         self.status_active = np.zeros(nodes, dtype=bool)   # last Nitsche normal trial compressive
         self.friction_factor = np.ones(nodes)               # β_T of the step last prepared
         self.pressure = np.zeros(nodes)                     # committed contact pressure λ ≥ 0 at the nodes, Pa
@@ -262,6 +268,7 @@ class ContactState:
             c.normal.x.array[2 * self.v_dof + component] = normal[:, component]
             c.tool_increment.x.array[2 * self.v_dof + component] = dt * tool_velocity[:, component]
         c.active.x.array[self.q_dof] = active
+        c.share.x.array[self.q_dof] = self._contact_share(layer, active)
         layer.friction_factor, direction = self._friction_state(layer, index, active & ~released & layer.status_active,
                                                                 gap, normal, tool_velocity, dt, increment, gamma)
         c.friction_factor.x.array[self.q_dof] = layer.friction_factor
@@ -301,6 +308,19 @@ class ContactState:
         new_slide = slides & ~held & (limit > 0.0)
         beta = np.where(slides & ~new_slide, limit / np.maximum(magnitude, 1e-300), np.where(new_slide, 0.0, 1.0))
         return beta, np.where(new_slide, np.sign(trial), 0.0)
+
+    def _contact_share(self, layer: ContactLayer, active: np.ndarray) -> np.ndarray:
+        """χ per local node (`forms.contact.ContactCoefficients.share`), 1: the fraction of the node's boundary
+        length L_i = Σ_F |F|/2 (exterior facets F at node i, m) in facets whose other end is in contact too.
+
+        For P1 a ∈ {0, 1} and a node i in contact, ∫_F a φ_i ds = |F| (1/3 + a_j/6) (j the facet's other end),
+        so the length in contact is L_c = Σ_F a_j |F|/2 = 3 ∫_Γ a φ_i ds − 2 L_i. A node with L_c = 0 (free, or in
+        contact alone: a point contact needs its whole length to be held) keeps χ = 1.
+        """
+        length = _assemble(self._facet_length)[self.q_dof]
+        in_contact = np.clip(3.0 * _assemble(layer.active_moment)[self.q_dof] - 2.0 * length, 0.0, None)
+        shared = active & (in_contact > 1e-9 * length)
+        return np.where(shared, np.minimum(in_contact / np.where(shared, length, 1.0), 1.0), 1.0)
 
     def _update_surface_radius(self) -> None:
         """r̃_i = ∫_Γ φ_i r ds / ∫_Γ φ_i ds at the boundary nodes (r elsewhere), m: with it the nodal rule integrates

@@ -47,6 +47,11 @@ The boundary integrals use the nodal (trapezoidal, 2-point Gauss–Lobatto) rule
 the contact status and the stick/slip state are then exactly the nodal ones at every quadrature point.
 (With Gauss points a facet joining a node in contact to an open node saw the open node's large gap
 interpolated under a partial contact factor: a spurious pull of γ·g that sank a block 9 mm in one step.)
+The rule alone gives a node in contact half of *every* adjacent exterior facet, so the last node of a contact
+zone also carried the traction over half of the free facet next to it (the free side of a block's corner, the
+jet's free surface below an outlet lip): twice its contact length. The traction is therefore scaled per node by
+its share χ of boundary length within facets whose both ends are in contact (`ContactCoefficients.share`, set
+with the status by `contact.ContactState`); the free node of such a facet gets nothing in either scheme.
 """
 
 from __future__ import annotations
@@ -69,6 +74,10 @@ class ContactCoefficients:
         friction_factor: Impl-Ex friction factor β_T ∈ [0, 1] of the step (P1 scalar, 1 sticking).
         slide_direction: Impl-Ex δ ∈ {−1, 0, 1} of the step (P1 scalar): ±1 on a new contact predicted to slide,
             whose tangential traction is then δ μ λ with the step's own λ = −P_N; 0 elsewhere.
+        share: χ ∈ [0, 1] of the step (P1 scalar): the fraction of a node's boundary length (half of each adjacent
+            exterior facet) that lies in facets with both ends in contact; 1 at a node with no such facet (free, or
+            an isolated contact, which keeps its whole length). Scales the whole traction in both schemes (the
+            implicit one takes it from the status predicted before the solve).
         penalty: γ0, dimensionless (Constant).
         young_modulus: E of the material, Pa (UFL expression).
     """
@@ -80,6 +89,7 @@ class ContactCoefficients:
     active: object
     friction_factor: object
     slide_direction: object
+    share: object
     penalty: object
     young_modulus: object
 
@@ -140,7 +150,8 @@ def contact_traction(msh, du, p, deviatoric_stress, c: ContactCoefficients, froz
         t_normal = ufl.min_value(normal_trial, 0.0)
         bound = -c.friction * t_normal                                  # μ λ ≥ 0
         t_tangential = ufl.max_value(ufl.min_value(tangential_trial, bound), -bound)
-    return t_normal * N + t_tangential * tangent
+    # With the nodal rule χ restricts each node to its half of the facets in contact (tests/test_contact_edge.py).
+    return c.share * (t_normal * N + t_tangential * tangent)
 
 
 def contact_residual(weight, msh, du, p, deviatoric_stress, w, c: ContactCoefficients, frozen: bool,
