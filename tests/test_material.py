@@ -12,6 +12,9 @@ import pytest
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.errors import ConfigError
 
+# Material points only (numpy, no mesh, no communicator): one process says all there is to say.
+pytestmark = pytest.mark.serial
+
 G = 7.0e6          # paper data: G = 7 MPa, κ = 60 MPa, a2 = 150
 A1 = 60.0e6
 CONFINEMENT = 1.0e5  # Pa, compressive confining stress of the triaxial / biaxial / shear tests

@@ -35,6 +35,7 @@ def rotation_increment(theta: float, steps: int) -> np.ndarray:
     return grad
 
 
+@pytest.mark.serial
 def test_strain_increment_of_a_rigid_rotation_is_zero():
     """Δε(R − I) = 0 to round-off for any angle (the midpoint-configuration strain is skew-free for rotations)."""
     for theta in (1e-4, STEP_ANGLE, 0.3, 1.5):
@@ -42,6 +43,7 @@ def test_strain_increment_of_a_rigid_rotation_is_zero():
         assert np.max(np.abs(strain)) <= 1e-15, f"Δε of a {theta} rad rotation = {strain} (|Δε| <= 1e-15)"
 
 
+@pytest.mark.serial
 def test_strain_increment_of_a_uniaxial_stretch_is_the_midpoint_strain():
     """ΔF = diag(1 + e, 1, 1) gives Δε_xx = e/(1 + e/2): the stretch over the midpoint length (1e-15 relative)."""
     for e in (1e-3, -0.05, 0.2):
@@ -52,6 +54,7 @@ def test_strain_increment_of_a_uniaxial_stretch_is_the_midpoint_strain():
         assert np.allclose(strain, expected, rtol=1e-15, atol=1e-18), f"stretch {e}: Δε = {strain}, expected {expected}"
 
 
+@pytest.mark.serial
 def test_stress_free_block_turned_ten_revolutions_stays_stress_free():
     """10 revolutions at the mill's step angle: ‖σ‖ ≤ 1e-9 G at every step, and no step is plastic."""
     model = sand(cohesion=1.0e3)       # a little cohesion, so that the stress-free state is inside the cone
@@ -62,6 +65,7 @@ def test_stress_free_block_turned_ten_revolutions_stays_stress_free():
     assert np.all(history["plastic_factor"] == 1.0), "a rigidly turning block never yields (α = 1 at every step)"
 
 
+@pytest.mark.serial
 def test_prestressed_block_turned_by_90_degrees_exchanges_its_components():
     """σ = (xx, yy, zz, xy) turned by +90° becomes (yy, xx, zz, −xy), to 1e-6 of ‖σ‖, over 785 small steps."""
     model = sand(friction=1.0, cohesion=0.0)
@@ -74,6 +78,7 @@ def test_prestressed_block_turned_by_90_degrees_exchanges_its_components():
     assert np.all(history["plastic_factor"] == 1.0), "the pre-stress is inside the cone and stays there"
 
 
+@pytest.mark.serial
 def test_material_point_at_one_kilopascal_stays_off_the_cone():
     """The mill's sand at p = −1 kPa with half its strength in use, turned 10⁴ steps: φ never rises."""
     model = sand()
