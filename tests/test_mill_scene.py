@@ -168,7 +168,9 @@ def test_tiny_mill_torques_agree(shared_tmp):
     assert summary["charge_mass_kg"] == pytest.approx(1675.0 * 0.35 * math.pi * RADIUS ** 2 * 0.441, rel=0.01)
     # The drum lifts the charge on its rising (+x) side: a positive driving torque and power.
     assert summary["mean_torque_nm"] > 1.0 and summary["mean_power_w"] > 0.0
-    assert summary["mean_power_w"] == pytest.approx(summary["mean_torque_nm"] * plan["omega_rad_s"], rel=1e-9)
+    # Power against an independent estimate: the charge's weight m g acting at its rest centroid distance turned
+    # by the measured repose angle, times ω (measured 20.95 W against 22.5 W).
+    assert summary["mean_power_w"] == pytest.approx(summary["power_repose_w"], rel=0.15)
     # Measured serially: energy −1.2 %, lever arm within 10 % (0.3 of a revolution after the ramp is not yet
     # steady), the material's volume within 1e-3, repose 39°, deepest penetration below 4 mm. Whether a cascade
     # closes a gap by merging depends on where it lands; when it does, the compaction is the merged volume
