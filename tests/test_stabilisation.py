@@ -25,11 +25,13 @@ Every test runs serially and under ``mpirun -n 2``: metrics are sums over owned 
 from dataclasses import dataclass
 
 import numpy as np
+import pytest
 from dolfinx import cpp
 from dolfinx import mesh as dmesh
 from mpi4py import MPI
 
 from dolfinx_pfem import material as mat
+from dolfinx_pfem.checkerboard import checkerboard_index
 from dolfinx_pfem.solver import DirichletCondition, MixedStep
 
 CLAMP = 1
@@ -39,6 +41,9 @@ SHEAR = 7e6
 STATIC_DT = 1e4
 SHEAR_CORRECTION = 5.0 / 6.0
 MIDDLE = (0.2 * LENGTH, 0.6 * LENGTH)   # away from the clamp's disturbed zone (~2h) and the free tip
+# Checkerboard index (dolfinx_pfem.checkerboard) of the 8-cell right-diagonal cantilever over MIDDLE, measured
+# 0.0086 stabilised and 4.47 unstabilised (a ratio of 520).
+INDEX_STABILISED, INDEX_RAW, INDEX_RATIO = 0.03, 1.0, 100.0
 
 
 @dataclass
@@ -52,6 +57,7 @@ class StaticBeam:
         displacement: nodal displacement, (nodes, 2), m.
         pressure: nodal mean stress, (nodes,), Pa.
         edges: geometry nodes of the owned edges, (edges, 2).
+        triangles: geometry nodes of the local cells (owned then ghost), (cells, 3).
     """
 
     comm: MPI.Comm
@@ -60,6 +66,7 @@ class StaticBeam:
     displacement: np.ndarray
     pressure: np.ndarray
     edges: np.ndarray
+    triangles: np.ndarray
 
 
 def cantilever(cells_through_thickness: int, bulk_ratio: float, diagonal: dmesh.DiagonalType,
@@ -83,7 +90,8 @@ def cantilever(cells_through_thickness: int, bulk_ratio: float, diagonal: dmesh.
     owned_edges = np.arange(msh.topology.index_map(1).size_local, dtype=np.int32)
     beam = StaticBeam(comm=comm, nodes=nodes, owned=msh.geometry.index_map().size_local,
                       displacement=step.nodal_increment().copy(), pressure=step.nodal_pressure().copy(),
-                      edges=cpp.mesh.entities_to_geometry(msh._mesh, 1, owned_edges, False))
+                      edges=cpp.mesh.entities_to_geometry(msh._mesh, 1, owned_edges, False),
+                      triangles=step.cell_nodes.copy())
     step.destroy()
     return beam
 
@@ -185,3 +193,20 @@ def test_unstabilised_pair_oscillates_and_stabilised_does_not():
     assert error < 0.06 and checkerboard < 0.04, (error, checkerboard)
     assert raw_checkerboard > 1.0 and raw_checkerboard > 50.0 * checkerboard, (raw_checkerboard, checkerboard)
     assert raw_error > 1.0, raw_error
+
+
+def test_checkerboard_index_separates_the_unstabilised_pair():
+    """The patch-smoothing index of `dolfinx_pfem.checkerboard` (the one benchmarks/ppp_checkerboard.py measures
+    in the silo and the mill) on the cantilever of the test above, over the cells with 0.2 L < x < 0.6 L: the
+    stabilised pressure's index is below INDEX_STABILISED, the unstabilised pair's above INDEX_RAW and
+    INDEX_RATIO times the stabilised one, so the index sees the spurious pressure mode that the PPP term
+    removes. Serial only: the patch sums need the whole mesh."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("the checkerboard index runs on the whole (serial) mesh")
+    indices = []
+    for stabilised in (True, False):
+        beam = cantilever(8, 1e4, dmesh.DiagonalType.right, stabilised=stabilised)
+        region = in_middle(beam.nodes[beam.triangles].mean(axis=1))
+        indices.append(checkerboard_index(beam.nodes, beam.triangles, beam.pressure, region).index)
+    assert indices[0] < INDEX_STABILISED and indices[1] > INDEX_RAW, indices
+    assert indices[1] > INDEX_RATIO * indices[0], indices

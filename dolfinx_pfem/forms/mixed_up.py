@@ -184,5 +184,8 @@ def step_residual(kin: Kinematics, msh, trial, test, c: StepCoefficients, deviat
     mass = weight * q * (kin.div(du) + volume_correction(kin, c.dt * c.velocity_old)
                          - (p - c.pressure_old) / c.bulk_modulus) * dx
     if stabilised:
+        # On the increment, so a body at rest satisfies the step exactly (tests/test_solver.py::
+        # test_rest_state_is_preserved); scaled by the elastic 1/G, not a flowing cell's 1/(βG): measured in
+        # benchmarks/ppp_checkerboard.py, see forms/ppp.py (the hydrostatic column guards it).
         mass -= pressure_projection(p - c.pressure_old, q, c.shear_compliance, msh, weight=c.ppp_weight)
     return momentum + mass

@@ -7,6 +7,23 @@ degree-1 (centroid) rule integrates Π0p·Π0q, so S = (1/G)(∫pq dx₂ − ∫
 In axisymmetry the weight must be cellwise constant (the centroid radius as a DG0 field): with the
 pointwise r the two rules no longer differ by a positive semi-definite term, and a hydrostatic
 column's pressure came out wrong by a factor of ~100 (DESIGN.md §4).
+
+Argument and scale, chosen by measurement (benchmarks/ppp_checkerboard.py, results/ppp_checkerboard.json):
+the term acts on the increment p − p_n with the elastic 1/G, although Dohrmann–Bochev's scale for a flowing
+cell would be 1/(βG) (β the Impl-Ex deviator factor: median ~0.1 in the quick silo's outlet region, ~0.006 in
+the mill's cascade). Measured with the patch-smoothing checkerboard index (`dolfinx_pfem.checkerboard`):
+
+* 1/(max(β, β_min) G) halves the index in the mill (and lowers it 1.5–2.6× in the silo, whose baseline
+  copies alone span 0.20–0.50) only for β_min ≤ 0.01, and then the hydrostatic column (b1 = 0: every cell on
+  the yield surface) no longer settles to p = −ρg(H − y): pressure error 4.2e-3 at β_min = 0.01 and
+  1.2e-2/2.9e-2 (plane strain/axisymmetric) at 1e-3, against 1e-4 with 1/G (tests/test_solver.py::
+  test_hydrostatic_column asserts 1e-3); at 1e-3 the silo's flow rate also fell by a third, below the Beverloo
+  band. β_min ≥ 0.1 keeps the tests (0.1 by a hair) and gives no reduction. (A likely mechanism: the term
+  then dominates the mass balance for the cell-fluctuating part of Δp, whose effective bulk modulus drops
+  towards βG.)
+* S(p) instead of S(p − p_n) leaves S(p_n, q) ≠ 0 at rest for any p_n that is not cellwise constant, so a body
+  at rest creeps (tests/test_solver.py::test_rest_state_is_preserved fails in plane strain); with 1/(βG) it cut
+  the mill's index 17×, but failed six column tests and lowered the silo's flow rate by 40 %.
 """
 
 from __future__ import annotations
