@@ -204,8 +204,9 @@ class ContactState:
             velocity: v_n per local geometry node, (nodes, 2), m/s.
         """
         x = self.msh.geometry.x[:, :2]
+        length = _assemble(self._facet_length)[self.q_dof]     # L_i = ∫_Γ φ_i ds, m, on the current mesh
         if self.surface_radius is not None:
-            self._update_surface_radius()
+            self._update_surface_radius(length)
         size = self._node_size()
         on = self.boundary_nodes
         xb = x[on]
@@ -221,27 +222,28 @@ class ContactState:
 
         index, distance, normal, tool_velocity = self.tools.closest(xb, time_end)
         now = np.minimum(self.tools.distance(xb, time_end - dt), FAR) if self.recovery_speed is not None else None
-        gamma = self._nodal_average(self._gamma)
+        gamma = self._lumped(self._gamma, _assemble(self._measure)[self.q_dof])
         increment = dt * velocity                     # the predicted increment Δû = Δt v_n, m
         self._prepare_layer(self.layers[0], *everywhere(index, distance, normal, tool_velocity, now), dt, velocity,
-                            size, gamma, increment)
+                            size, gamma, increment, length)
         if len(self.layers) > 1:
             partner, distance, normal, tool_velocity = self.tools.partner(xb, index, time_end)
             if self.recovery_speed is not None:
                 now = np.minimum(self.tools.partner(xb, index, time_end - dt)[1], FAR)
             self._prepare_layer(self.layers[1], *everywhere(partner, distance, normal, tool_velocity, now), dt,
-                                velocity, size, gamma, increment)
+                                velocity, size, gamma, increment, length)
 
-    def _nodal_average(self, form) -> np.ndarray:
-        """∫_Γ φ_i f dV_Γ / ∫_Γ φ_i dV_Γ per local node for `form` = ∫_Γ f φ dV_Γ (0 off the boundary)."""
-        measure = _assemble(self._measure)[self.q_dof]
+    def _lumped(self, form, measure: np.ndarray) -> np.ndarray:
+        """Lumped boundary projection ∫_Γ φ_i f dV_Γ / ∫_Γ φ_i dV_Γ per local node for `form` = ∫_Γ f φ dV_Γ, given
+        `measure` = ∫_Γ φ_i dV_Γ per local node (0 off the boundary)."""
         on_boundary = measure > 0.0
         return np.where(on_boundary, _assemble(form)[self.q_dof] / np.where(on_boundary, measure, 1.0), 0.0)
 
     def _prepare_layer(self, layer: ContactLayer, index, distance, normal, tool_velocity, now, dt, velocity,
-                       size, gamma, increment) -> None:
+                       size, gamma, increment, length) -> None:
         """One layer's fields: tool `index` per node (−1: none), its signed distance at t_{n+1} and at t_n (`now`,
-        with a recovery speed), normal and surface velocity; `gamma` is γ = γ0 E/h per node, Pa/m."""
+        with a recovery speed), normal and surface velocity; `gamma` is γ = γ0 E/h per node, Pa/m; `length` the
+        nodes' boundary lengths ∫_Γ φ_i ds, m."""
         distance = np.minimum(distance, FAR)          # absent tools (an open gate) are at +inf
         c = layer.coefficients
         layer.tool = index
@@ -268,7 +270,7 @@ class ContactState:
             c.normal.x.array[2 * self.v_dof + component] = normal[:, component]
             c.tool_increment.x.array[2 * self.v_dof + component] = dt * tool_velocity[:, component]
         c.active.x.array[self.q_dof] = active
-        c.share.x.array[self.q_dof] = self._contact_share(layer, active)
+        c.share.x.array[self.q_dof] = self._contact_share(layer, active, length)
         layer.friction_factor, direction = self._friction_state(layer, index, active & ~released & layer.status_active,
                                                                 gap, normal, tool_velocity, dt, increment, gamma)
         c.friction_factor.x.array[self.q_dof] = layer.friction_factor
@@ -290,11 +292,10 @@ class ContactState:
           predicted slip), so t_T = δ μ λ with the step's own λ = −P_N. Sliding with λ̂ = 0 (no compression
           predicted): no friction.
 
-        (Before, a new contact's factor came from a step that ended without pressure: no friction in its first step.
-        λ̂ itself is a poor bound for a landing, whose approach the solve arrests while ĝ extrapolates it: as a
-        factor on P_T it gave 6.5 μλ in a block's landing step. The sliding direction is frozen for that one step
-        only; frozen for every sliding node, a silo fill ringing against its wall made the wall carry 2 times the
-        fill's weight, upwards.)
+        λ̂ only chooses between stick and slide, it never bounds the friction: it extrapolates a landing's approach
+        that the solve arrests (as a bound it gave 6.5 μλ in a block's landing step, tests/test_friction_dt.py). The
+        slide direction is frozen for a new contact's first step only: frozen for every sliding node, a fill
+        ringing against its wall drives the wall load up (tests/test_contact.py, the Janssen silo).
         """
         tangent = np.column_stack([normal[:, 1], -normal[:, 0]])            # τ = (−N_y, N_x), N = −n
         predicted_slip = np.einsum("ij,ij->i", tangent, increment - dt * tool_velocity)
@@ -309,7 +310,7 @@ class ContactState:
         beta = np.where(slides & ~new_slide, limit / np.maximum(magnitude, 1e-300), np.where(new_slide, 0.0, 1.0))
         return beta, np.where(new_slide, np.sign(trial), 0.0)
 
-    def _contact_share(self, layer: ContactLayer, active: np.ndarray) -> np.ndarray:
+    def _contact_share(self, layer: ContactLayer, active: np.ndarray, length: np.ndarray) -> np.ndarray:
         """χ per local node (`forms.contact.ContactCoefficients.share`), 1: the fraction of the node's boundary
         length L_i = Σ_F |F|/2 (exterior facets F at node i, m) in facets whose other end is in contact too.
 
@@ -317,16 +318,14 @@ class ContactState:
         so the length in contact is L_c = Σ_F a_j |F|/2 = 3 ∫_Γ a φ_i ds − 2 L_i. A node with L_c = 0 (free, or in
         contact alone: a point contact needs its whole length to be held) keeps χ = 1.
         """
-        length = _assemble(self._facet_length)[self.q_dof]
         in_contact = np.clip(3.0 * _assemble(layer.active_moment)[self.q_dof] - 2.0 * length, 0.0, None)
         shared = active & (in_contact > 1e-9 * length)
         return np.where(shared, np.minimum(in_contact / np.where(shared, length, 1.0), 1.0), 1.0)
 
-    def _update_surface_radius(self) -> None:
+    def _update_surface_radius(self, length: np.ndarray) -> None:
         """r̃_i = ∫_Γ φ_i r ds / ∫_Γ φ_i ds at the boundary nodes (r elsewhere), m: with it the nodal rule integrates
         φ_i 2π r exactly, where 2π r at the node gave an axis node no contact force at all (r = 0) and a frictionless
         fill sank through the gate there."""
-        length = _assemble(self._facet_length)[self.q_dof]
         moment = _assemble(self._radius_moment)[self.q_dof]
         radius = self.msh.geometry.x[:, 0]
         on_boundary = length > 0.0
@@ -348,10 +347,9 @@ class ContactState:
         P_N < 0, pressure λ = −min(P_N, 0) ≥ 0 (no adhesion), boundary stresses σ_NN, σ_Nτ (Pa)."""
         measure = _assemble(self._measure)[self.q_dof]
         on_boundary = measure > 0.0
-        safe = np.where(on_boundary, measure, 1.0)
 
         def nodal(form):
-            return np.where(on_boundary, _assemble(form)[self.q_dof] / safe, 0.0)
+            return self._lumped(form, measure)
 
         for layer in self.layers:
             normal_trial = nodal(layer.forms["normal_trial"])
