@@ -27,9 +27,9 @@ The factor is set at the start of each step, at that step's Δt, from the trial 
 
 with σ_Nτ,n the material's boundary shear stress at the end of the last step (a stress: independent of Δt)
 and ŝ the slip predicted over *this* step. While sliding the trial is dominated by its penalty part γ s,
-proportional to Δt × slip speed (γ s/μλ ~ 1e4 on a block sliding at 0.5 m/s, Δt = 1 ms), so the factor frozen from
-the previous step's trial that was used before gave |t_T| = μλ Δt/Δt_old: 0.1 μλ after a 10× cut of Δt,
-up to ~8 μλ after a 10× raise, 1.25 μλ while Δt grows by 1.25 per step. Now |t_T| = μλ |s|/|ŝ| (1 + O(β_T))
+proportional to Δt × slip speed (γ s/μλ ~ 1e4 on a block sliding at 0.5 m/s, Δt = 1 ms), so a factor taken from
+a trial at another Δt would give |t_T| = μλ Δt/Δt_old (0.1 μλ after a 10× cut of Δt). Predicted at this step's Δt,
+|t_T| = μλ |s|/|ŝ| (1 + O(β_T))
 with s the step's own slip: the Coulomb bound at any Δt, up to the change of the slip speed over the step
 (1 + a Δt/v for a slip accelerating at a; 0.3-0.6 % on the block of tests/test_friction_dt.py).
 
