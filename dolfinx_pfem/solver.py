@@ -151,13 +151,15 @@ class MixedStep:
         contact_recovery_speed: largest speed, m/s, at which a penetration is pushed back out (None: all of it
             in one step); see `contact.ContactState`.
         rods: free rods among the tools (`rods.RodSystem`), solved with the step (Impl-Ex only), or None.
+        surface_load: external virtual work of boundary loads on Ω_n, a function of the velocity test function
+            returning a UFL form (N·m per metre in plane strain), or None; e.g. the side pressure of a layer.
     """
 
     def __init__(self, msh, facet_tags, model: str, material: mat.DruckerPrager, density: float, gravity: float,
                  dirichlet: list[DirichletCondition], petsc_options: dict | None = None, stabilised: bool = True,
                  scheme: str = "implex", integrator: Integrator | None = None, max_iterations: int = 25,
                  tolerance: float = 1e-6, tools=None, contact_penalty: float = 10.0,
-                 contact_recovery_speed: float | None = None, rods=None):
+                 contact_recovery_speed: float | None = None, rods=None, surface_load=None):
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
         if scheme == "implicit" and not isinstance(material, mat.DruckerPrager):
@@ -266,6 +268,8 @@ class MixedStep:
         deviatoric = deviator_of(self.kinematics)
         residual = mixed_up.step_residual(self.kinematics, msh, (increment, pressure), test, c, deviatoric,
                                           stabilised)
+        if surface_load is not None:
+            residual -= surface_load(test[0])
         weight = self.kinematics.volume_weight()
         self.contact = None
         self.rods = None
@@ -576,14 +580,16 @@ class MixedStep:
         reasons = [r for r in self.comm.allgather(local_reason) if r]
         return StepCheck(ok=not reasons, reason=reasons[0] if reasons else "", iterations=iterations)
 
-    def commit(self, store_reactions: bool = False):
+    def commit(self, store_reactions: bool = False, move_mesh: bool = True):
         """Accept the solved step: constitutive update at the cells, new (v, a, p), nodes moved to Ω_{n+1}.
 
         With `store_reactions`, first keeps the supports' reactions of the step (one extra vector
         assembly; see `support_reactions`, `support_force`), the contact forces (`contact_forces`) and the
         step's powers (`powers`, W, per metre in plane strain): internal ∫σ:∇v, gravity ∫ρg·v, kinetic
         energy rate, and with tools the contact power Σ f·v, the slip power Σ f·(v − v_tool) and the
-        tools' power Σ f·v_tool; otherwise older ones are forgotten.
+        tools' power Σ f·v_tool; otherwise older ones are forgotten. With `move_mesh` False the nodes stay
+        where they are: an Eulerian step, exact for a flow uniform along its streamlines (an infinite layer,
+        tests/test_inclined_plane.py), where the Lagrangian motion only slides the mesh along itself.
         """
         dt = float(self.dt.value)
         # The implicit solve ends with the return map at its converged iterate; Impl-Ex does it here.
@@ -618,7 +624,8 @@ class MixedStep:
                                                   self.msh.geometry.index_map().size_local))
             self.powers = powers
         self.old.x.array[self.node_p] = a[self.node_p]
-        self.msh.geometry.x[:, :2] += self.nodal_increment()
+        if move_mesh:
+            self.msh.geometry.x[:, :2] += self.nodal_increment()
         self.dt_old = dt
         self.time += dt
         self._update_geometry_coefficients()
