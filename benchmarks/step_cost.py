@@ -5,11 +5,15 @@ floor, free sides; ρ 2300 kg/m³, κ 60 MPa, G 7 MPa, b1 = 0.3, b2 = 0, τ_R = 
 stress-free under gravity: it slumps, and most cells are on the yield surface. For each
 node count and scheme (Impl-Ex: one linear solve per step; implicit: Newton on the return map) the
 script takes `--warmup` untimed steps (JIT compilation, MUMPS symbolic analysis) and then times
-`--steps` steps of Δt = 1 ms. "Python side" is everything but assembly and the linear solve: the
+`--steps` steps of Δt = 1 ms. With `--laws drucker_prager mu_i` the Impl-Ex step also runs the μ(I) law with
+the same static cone (μs = b1/√2, μ2 − μs = 0.26, I0 = 0.279, iron-ore pellets d = 12 mm, ρs = 3833 kg/m³),
+the two laws alternating at each node count so their ratio comes from one run. "Python side" is everything but assembly and the linear solve: the
 material update, state updates and checks, and whatever the phase timers do not cover.
 
     python3 benchmarks/step_cost.py                      # 1k-50k nodes, both schemes (~3 min)
     python3 benchmarks/step_cost.py --nodes 1000 6000    # a subset
+    python3 benchmarks/step_cost.py --schemes implex --laws drucker_prager mu_i --nodes 3000 12000 \
+        --out benchmarks/results/step_cost_laws.json     # μ(I) against Drucker–Prager
 
 Writes `benchmarks/results/step_cost.json` and `step_cost.png`.
 """
@@ -29,6 +33,7 @@ from record import write_record
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.to_dolfinx import to_dolfinx_mesh
+from dolfinx_pfem.mu_i import MuI
 from dolfinx_pfem.solver import DirichletCondition, MixedStep, TimeControl, advance
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -37,21 +42,29 @@ NODES_PER_INVERSE_SIZE2 = 2.383   # gmsh on the 1 m × 2 m rectangle: nodes ≈ 
 PHASES = ("assemble", "solve", "material", "other", "untimed")
 
 
-def column(nodes: int, scheme: str) -> MixedStep:
+def flow_law(law: str) -> mat.Hypoelastic:
+    """The benchmark material: Drucker–Prager (b1 = 0.3) or μ(I) with the same static cone."""
+    elastic = dict(shear_modulus=7e6, bulk_modulus=60e6, bulk_modulus_slope=0.0)
+    if law == "mu_i":
+        return MuI(**elastic, mu_static=0.3 / np.sqrt(2.0), mu_dynamic=0.3 / np.sqrt(2.0) + 0.26,
+                   inertial_number_ref=0.279, grain_diameter=0.012, grain_density=3833.0)
+    return mat.DruckerPrager(**elastic, friction=0.3, cohesion=0.0, relaxation_time=2e-7)
+
+
+def column(nodes: int, scheme: str, law: str = "drucker_prager") -> MixedStep:
     """The benchmark cylinder with about `nodes` nodes (its right side, marked WALL, is left free)."""
     size = float(np.sqrt(NODES_PER_INVERSE_SIZE2 / nodes))
     bundle = to_dolfinx_mesh(MPI.COMM_WORLD, initial.rectangle(RADIUS, HEIGHT, size, comm=MPI.COMM_WORLD))
-    model = mat.DruckerPrager(shear_modulus=7e6, bulk_modulus=60e6, bulk_modulus_slope=0.0, friction=0.3,
-                              cohesion=0.0, relaxation_time=2e-7)
+    model = flow_law(law)
     supports = [DirichletCondition(initial.AXIS, 0), DirichletCondition(initial.BOTTOM, 0),
                 DirichletCondition(initial.BOTTOM, 1)]
     return MixedStep(bundle.mesh, bundle.facet_tags, "axisymmetric", model, 2300.0, 9.81, supports, scheme=scheme)
 
 
-def measure(nodes: int, scheme: str, steps: int, warmup: int, dt: float = 1e-3) -> dict:
+def measure(nodes: int, scheme: str, steps: int, warmup: int, dt: float = 1e-3, law: str = "drucker_prager") -> dict:
     """Per-step seconds by phase after `warmup` steps; a failed step is retried with half Δt (as in a run)."""
     comm = MPI.COMM_WORLD
-    step = column(nodes, scheme)
+    step = column(nodes, scheme, law)
     control = TimeControl(dt=dt, min_dt=dt / 64, max_dt=dt)
     time_now = 0.0
     for _ in range(warmup):
@@ -74,6 +87,7 @@ def measure(nodes: int, scheme: str, steps: int, warmup: int, dt: float = 1e-3) 
     index_map = step.msh.geometry.index_map()
     result = {
         "scheme": scheme,
+        "law": law,
         "nodes": comm.allreduce(index_map.size_local, op=MPI.SUM),
         "cells": comm.allreduce(step.num_owned_cells, op=MPI.SUM),
         "dofs": step.W.dofmap.index_map.size_global * step.W.dofmap.index_map_bs,
@@ -95,18 +109,20 @@ def chart(results: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
-    styles = {"implex": "-", "implicit": "--"}
     colours = {"assemble": "C0", "solve": "C1", "material": "C2", "other": "C3", "untimed": "C7"}
-    for scheme, style in styles.items():
-        rows = sorted((r for r in results if r["scheme"] == scheme), key=lambda r: r["nodes"])
+    styles = {("implex", "drucker_prager"): "-", ("implicit", "drucker_prager"): "--", ("implex", "mu_i"): ":"}
+    for (scheme, law), style in styles.items():
+        rows = sorted((r for r in results if r["scheme"] == scheme and r.get("law", "drucker_prager") == law),
+                      key=lambda r: r["nodes"])
         if not rows:
             continue
+        name = scheme if law == "drucker_prager" else f"{scheme}, μ(I)"
         nodes = [r["nodes"] for r in rows]
-        left.loglog(nodes, [r["seconds_per_step"] for r in rows], "k" + style, marker="o", label=f"{scheme}: total")
+        left.loglog(nodes, [r["seconds_per_step"] for r in rows], "k" + style, marker="o", label=f"{name}: total")
         for phase in ("assemble", "solve", "material"):
             left.loglog(nodes, [r["phase_seconds_per_step"][phase] for r in rows], style, color=colours[phase],
-                        marker=".", label=f"{scheme}: {phase}")
-        right.semilogx(nodes, [100 * r["python_share"] for r in rows], "k" + style, marker="o", label=scheme)
+                        marker=".", label=f"{name}: {phase}")
+        right.semilogx(nodes, [100 * r["python_share"] for r in rows], "k" + style, marker="o", label=name)
     left.set_xlabel("nodes")
     left.set_ylabel("wall time per step (s)")
     left.grid(True, which="both", alpha=0.3)
@@ -129,19 +145,22 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--nodes", type=int, nargs="+", default=[1000, 3000, 6000, 12000, 25000, 50000])
     parser.add_argument("--schemes", nargs="+", default=["implex", "implicit"], choices=["implex", "implicit"])
+    parser.add_argument("--laws", nargs="+", default=["drucker_prager"], choices=["drucker_prager", "mu_i"],
+                        help="flow laws (μ(I) runs with the Impl-Ex scheme only)")
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--out", type=Path, default=RESULTS / "step_cost.json")
     args = parser.parse_args(argv)
     comm = MPI.COMM_WORLD
     results = []
+    runs = [(scheme, law) for scheme in args.schemes for law in args.laws if scheme == "implex" or law != "mu_i"]
     for nodes in args.nodes:
-        for scheme in args.schemes:
-            row = measure(nodes, scheme, args.steps, args.warmup)
+        for scheme, law in runs:
+            row = measure(nodes, scheme, args.steps, args.warmup, law=law)
             results.append(row)
             if comm.rank == 0:
                 phases = " ".join(f"{p} {1e3 * row['phase_seconds_per_step'][p]:.1f}" for p in PHASES)
-                print(f"{row['nodes']:6d} nodes {scheme:8s} {1e3 * row['seconds_per_step']:8.1f} ms/step "
+                print(f"{row['nodes']:6d} nodes {scheme:8s} {law:14s} {1e3 * row['seconds_per_step']:8.1f} ms/step "
                       f"({phases} ms; {row['linear_solves_per_step']:.2f} solves/step) "
                       f"python {100 * row['python_share']:.1f} %", flush=True)
     if write_record(args.out, results, comm):

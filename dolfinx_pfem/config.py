@@ -64,7 +64,9 @@ CASES_DIR = Path(__file__).resolve().parents[1] / "cases"
 SCENES = ("silo", "column", "mill")
 MATERIAL_LAWS = ("drucker_prager", "mu_i")
 LAW_KEYS = {"drucker_prager": ("friction", "cohesion", "relaxation_time"),
-            "mu_i": ("mu_static", "mu_dynamic", "inertial_number_ref", "grain_diameter", "grain_density")}
+            "mu_i": ("mu_static", "mu_dynamic", "inertial_number_ref", "grain_diameter", "grain_density",
+                     "nonlocal_amplitude")}
+OPTIONAL_LAW_KEYS = ("nonlocal_amplitude",)
 """The [material] keys each flow law reads; the other law's keys are refused."""
 
 _REQUIRED = object()  # marker default for keys that must be given
@@ -147,6 +149,8 @@ class MaterialConfig:
                                          " (mu_i)", rule="required with law = mu_i")
     grain_density: float | None = param(None, kind="float", unit="kg/m³", gt=0, doc="intrinsic grain density ρs in "
                                         "I (mu_i)", rule="required with law = mu_i")
+    nonlocal_amplitude: float | None = param(None, kind="float", unit="1", ge=0, doc="A of the fluidity's cooperativity "
+                                             "length ℓ = A d (mu_i; absent or 0: the local law)", rule="mu_i only")
 
 
 @dataclass(frozen=True)
@@ -496,7 +500,7 @@ def _check_law_keys(table: dict) -> None:
                                   f"(it belongs to law = {_fmt(other)})")
     if law == "mu_i":
         for key in LAW_KEYS["mu_i"]:
-            if key not in table:
+            if key not in table and key not in OPTIONAL_LAW_KEYS:
                 raise ConfigError(f"[material] {key}: required key is missing (law = \"mu_i\")")
 
 

@@ -21,7 +21,15 @@ whose positive root is taken in the cancellation-free form y = 2 I0 e/(B + √(B
 the Impl-Ex step extrapolates the multiplier m = 1/α − 1 exactly as for Drucker–Prager (what is lagged:
 μ(I) of the previous step's plastic rate, through m). Guarded by tests/test_mu_i.py.
 
-This is the local law, ill-posed at low and high I (Barker et al. 2015); its regularisation is open.
+The local law is ill-posed at low and high I (Barker et al. 2015). With A > 0 it becomes the nonlocal
+granular fluidity law (Kamrin & Koval 2012; Henann & Kamrin 2013), well-posed with the length ℓ = A d:
+the plastic rate is γ̇_p = g μ with a fluidity field g (1/s) that solves ℓ² ∇²g + g (μ − μ(I)) = 0,
+I = g μ d/√(P/ρs) (the steady form of Zhang & Kamrin 2017, with the μ(I) above as its local law). Its
+homogeneous solution is the local law; g spreads into neighbouring cells over ξ = ℓ/√|μ − μs|, so slow
+regions next to flowing ones creep and the width of a shear zone is set by ℓ, not by the mesh. The
+return is s = s_tr/(1 + G Δt g/P), with g solved over the mesh together with the stress ratio of the
+same step (`dolfinx_pfem.fluidity`); lagged as before: the multiplier m = G Δt g/P in the Impl-Ex
+momentum solve. Guarded by tests/test_fluidity.py.
 """
 
 from __future__ import annotations
@@ -51,11 +59,13 @@ class MuI(Hypoelastic):
     """d, m (> 0)."""
     grain_density: float
     """ρs, kg/m³ (> 0): the grains' intrinsic density."""
+    nonlocal_amplitude: float = 0.0
+    """A (≥ 0): the cooperativity length ℓ = A d of the granular fluidity (0: the local law)."""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         self._check_parameters(positive=("inertial_number_ref", "grain_diameter", "grain_density"),
-                               non_negative=("mu_static",))
+                               non_negative=("mu_static", "nonlocal_amplitude"))
         if not (np.isfinite(self.mu_dynamic) and self.mu_dynamic > self.mu_static):
             raise ConfigError(f"MuI.mu_dynamic must exceed mu_static = {self.mu_static!r}, got {self.mu_dynamic!r}")
 
@@ -124,3 +134,59 @@ class MuI(Hypoelastic):
         mu = self.friction_coefficient(np.where(compression > 0.0, self.inertial_number(rate, pressure), 0.0))
         return StressUpdate(deviatoric_stress=s, elastoplastic_deviator=s, multiplier=multiplier,
                             plastic_factor=alpha, yield_function=alpha * trial_norm - SQRT2 * mu * compression)
+
+    # ------------------------------------------------------------------ nonlocal granular fluidity
+    @property
+    def cooperativity_length(self) -> float:
+        """ℓ = A d, m: the length over which the fluidity spreads (ξ = ℓ/√|μ − μs| near the local state)."""
+        return self.nonlocal_amplitude * self.grain_diameter
+
+    def step_coefficients(self, trial_deviator: npt.ArrayLike, pressure: npt.ArrayLike, dt: float):
+        """Per point, the three numbers that tie the stress ratio of the step to a fluidity g (1/s):
+        μ_tr = ‖s_tr‖/(√2 P), k = G Δt/P (s) and C = d √(ρs/P) (s), so that μ(g) = μ_tr/(1 + k g) and
+        I(g) = C g μ(g); all zero where P = 0 (no shear strength: s = 0 there)."""
+        compression = np.maximum(-np.asarray(pressure, dtype=float), 0.0)
+        loaded = compression > 0.0
+        safe = np.where(loaded, compression, 1.0)
+        ratio = np.where(loaded, norm(trial_deviator) / (SQRT2 * safe), 0.0)
+        relaxation = np.where(loaded, self.shear_modulus * dt / safe, 0.0)
+        inertia = np.where(loaded, self.grain_diameter * np.sqrt(self.grain_density / safe), 0.0)
+        return ratio, relaxation, inertia
+
+    def fluidity_source(self, fluidity: npt.ArrayLike, ratio, relaxation, inertia) -> tuple[Array, Array]:
+        """f(g) = g (μ(g) − μ(I(g))) (1/s) and df/dg: the source of ℓ² ∇²g + f(g) = 0 (Zhang & Kamrin's
+        steady fluidity equation with the local law above). f = 0 at g = 0 and at the local return's
+        fluidity; df/dg < 0 there when μ_tr > μs, so that root is the stable one."""
+        g = np.asarray(fluidity, dtype=float)
+        denominator = 1.0 + relaxation * g
+        mu = ratio / denominator
+        dmu = -ratio * relaxation / denominator**2
+        inertial = inertia * g * mu
+        dinertial = inertia * (mu + g * dmu)
+        i0, span = self.inertial_number_ref, self.mu_dynamic - self.mu_static
+        local = self.mu_static + span * inertial / (i0 + inertial)
+        dlocal = span * i0 / (i0 + inertial) ** 2 * dinertial
+        return g * (mu - local), (mu - local) + g * (dmu - dlocal)
+
+    def local_fluidity(self, trial_deviator: npt.ArrayLike, pressure: npt.ArrayLike, dt: float) -> Array:
+        """g = γ̇_p/μ of the local return (1/s): the root of f(g) = 0 where μ_tr > μs, else 0."""
+        update = self.return_map(trial_deviator, pressure, dt)
+        ratio, relaxation, _ = self.step_coefficients(trial_deviator, pressure, dt)
+        return np.divide(update.multiplier, relaxation, out=np.zeros_like(ratio),
+                         where=(relaxation > 0.0) & (update.multiplier < MAX_MULTIPLIER))
+
+    def fluidity_return(self, trial_deviator: npt.ArrayLike, pressure: npt.ArrayLike, dt: float,
+                        fluidity: npt.ArrayLike) -> StressUpdate:
+        """s = s_tr/(1 + k g) at the fluidity g (1/s) of each point: γ̇_p = g μ, the nonlocal flow rule; s = 0
+        where P = 0. The stress ratio is capped at μ2 (the local law's bound, reached only where g lags a
+        sudden load)."""
+        s_tr = np.asarray(trial_deviator, dtype=float)
+        ratio, relaxation, _ = self.step_coefficients(s_tr, pressure, dt)
+        loaded = relaxation > 0.0
+        capped = np.maximum(relaxation * np.maximum(np.asarray(fluidity, dtype=float), 0.0),
+                            ratio / self.mu_dynamic - 1.0)
+        multiplier = np.where(loaded, capped, MAX_MULTIPLIER)
+        alpha = 1.0 / (1.0 + multiplier)
+        s = alpha[..., None] * s_tr
+        return StressUpdate(deviatoric_stress=s, elastoplastic_deviator=s, multiplier=multiplier,
+                            plastic_factor=alpha, yield_function=self.yield_function(s, pressure))

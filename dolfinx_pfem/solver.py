@@ -28,6 +28,7 @@ from dolfinx.fem import petsc as fem_petsc
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.errors import SimulationError
 from dolfinx_pfem.contact import ContactState
+from dolfinx_pfem.fluidity import FluidityField
 from dolfinx_pfem.rods import RodCoupling
 from dolfinx_pfem.forms import mixed_up
 from dolfinx_pfem.forms.kinematics import Kinematics, tensor_from_vector4
@@ -330,6 +331,11 @@ class MixedStep:
         self.ksp.setFromOptions()
         for key in (petsc_options or DEFAULT_PETSC_OPTIONS):
             del options[f"{prefix}{key}"]
+        # The nonlocal μ(I) law's fluidity g, solved with the constitutive update (dolfinx_pfem/fluidity.py).
+        self.fluidity = None
+        if getattr(material, "nonlocal_amplitude", 0.0) > 0.0:
+            self.fluidity = FluidityField(msh, self.kinematics, material.cooperativity_length,
+                                          petsc_options or DEFAULT_PETSC_OPTIONS)
         self._update_geometry_coefficients()
 
     # ---------------------------------------------------------------- geometry helpers
@@ -447,7 +453,11 @@ class MixedStep:
         t0 = time.perf_counter()
         trial = mat.trial_deviator(self.material, self.cell_stress(), self._cell_increment_gradient())
         pressure = self.solution.x.array[self.cell_p].mean(axis=1)
-        update = self.material.return_map(trial, pressure, dt)
+        if self.fluidity is not None:
+            fluidity = self.fluidity.solve(self.material, trial, pressure, dt)
+            update = self.material.fluidity_return(trial, pressure, dt, fluidity)
+        else:
+            update = self.material.return_map(trial, pressure, dt)
         self._iterate_update = update
         if with_tangent:
             self.deviator_iterate.x.array[:] = update.deviatoric_stress.ravel()
@@ -696,6 +706,8 @@ class MixedStep:
         self.b.destroy()
         if self.rods is not None:
             self.rods.destroy()
+        if self.fluidity is not None:
+            self.fluidity.destroy()
 
 
 @dataclass

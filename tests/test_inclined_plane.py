@@ -76,10 +76,10 @@ def owned_profile(step: MixedStep) -> tuple[np.ndarray, np.ndarray]:
     return z, u
 
 
-def steady_profile(cells_over_depth: int, dt: float = 0.02, end: float = 14.0):
-    """Run the layer to `end` (s); returns (z, u, the surface speed's change over the last second)."""
-    law = MuI(**GLASS_BEADS)
-    step = layer(law, cells_over_depth)
+def steady_profile(cells_over_depth: int, dt: float = 0.02, end: float = 14.0, law: MuI | None = None):
+    """Run the layer (of GLASS_BEADS unless `law` is given) to `end` (s); returns (z, u, the surface speed's
+    change over the last second)."""
+    step = layer(law or MuI(**GLASS_BEADS), cells_over_depth)
     steps = int(round(end / dt))
     surface_history = []
     for k in range(steps):

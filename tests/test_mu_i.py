@@ -63,6 +63,8 @@ MU_I_CASE = "silo-quick-mu-i"
     (MU_I_CASE, "material.friction=0.8", "friction = 0.8"),
     ("silo-quick", "material.mu_static=0.5", "mu_static = 0.5"),
     (MU_I_CASE, 'solver.scheme="implicit"', 'scheme = "implicit"'),
+    (MU_I_CASE, "material.nonlocal_amplitude=-0.5", "nonlocal_amplitude = -0.5"),
+    ("silo-quick", "material.nonlocal_amplitude=0.48", "nonlocal_amplitude = 0.48"),
 ])
 def test_bad_mu_i_keys_are_refused_by_name(case, override, key):
     """μ2 ≤ μs, d ≤ 0, a Drucker–Prager key under law = mu_i and the reverse, and μ(I) with the implicit scheme
@@ -76,12 +78,15 @@ TINY_FILL = ["silo.diameter=1.0", "silo.fill_height=1.0", "silo.outlet_diameter=
              "output.every=0.1", "output.fields=false"]
 
 
-def test_filled_silo_at_rest_matches_drucker_prager_with_the_same_static_cone(tmp_path):
-    """The tiny silo filled over 0.15 s and settled to 0.3 s: with μ(I) its floor and wall shares and its lateral
-    pressure ratio K agree with the Drucker–Prager fill of b1 = √2 μs within 0.02 (at rest I → 0; the fill
-    itself flows briefly at small I, where μ(I) is within 1 % of μs)."""
+@pytest.mark.parametrize("amplitude", [0.0, 0.48])
+def test_filled_silo_at_rest_matches_drucker_prager_with_the_same_static_cone(tmp_path, amplitude):
+    """The tiny silo filled over 0.15 s and settled to 0.3 s: with μ(I), local (A = 0) and nonlocal (A = 0.48),
+    its floor and wall shares and its lateral pressure ratio K agree with the Drucker–Prager fill of b1 = √2 μs
+    within 0.02 (at rest I → 0 and the fluidity vanishes; the fill itself flows briefly at small I, where μ(I)
+    is within 1 % of μs). Measured: 1e-7 (local) and 0.001 (nonlocal)."""
     runs = {}
-    for name, case in (("mu_i", load_case(MU_I_CASE, TINY_FILL)), ("dp", load_case("silo-quick", TINY_FILL))):
+    mu_i = load_case(MU_I_CASE, TINY_FILL + [f"material.nonlocal_amplitude={amplitude}"])
+    for name, case in (("mu_i", mu_i), ("dp", load_case("silo-quick", TINY_FILL))):
         (tmp_path / name).mkdir()
         runs[name] = scenes.run(case, tmp_path / name)["confinement"]
     mu_i, drucker_prager = runs["mu_i"], runs["dp"]

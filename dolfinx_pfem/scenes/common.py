@@ -18,7 +18,8 @@ def material_model(case: Case) -> mat.DruckerPrager | MuI:
     if m.law == "mu_i":
         return MuI(shear_modulus=m.shear_modulus, bulk_modulus=m.bulk_modulus, bulk_modulus_slope=m.bulk_modulus_slope,
                    mu_static=m.mu_static, mu_dynamic=m.mu_dynamic, inertial_number_ref=m.inertial_number_ref,
-                   grain_diameter=m.grain_diameter, grain_density=m.grain_density)
+                   grain_diameter=m.grain_diameter, grain_density=m.grain_density,
+                   nonlocal_amplitude=m.nonlocal_amplitude or 0.0)
     return mat.DruckerPrager(shear_modulus=m.shear_modulus, bulk_modulus=m.bulk_modulus,
                              bulk_modulus_slope=m.bulk_modulus_slope, friction=m.friction, cohesion=m.cohesion,
                              relaxation_time=m.relaxation_time)
