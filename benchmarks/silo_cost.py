@@ -1,10 +1,11 @@
 """Silo discharge: flow rate against cost over mesh sizes, and where a run's time goes.
 
 1. Speed-accuracy: the quick silo's geometry (D 2 m, fill 2.5 m, outlet 0.24 m, gate opening at 0.5 s) at
-   four mesh resolutions (`[mesh] size` / `fine_size` at the outlet: 0.1/0.04 to 0.04/0.016 m, 3 to 7.5 cells
-   across the outlet radius), discharging long enough for a steady rate (`--end`, default 3 s: 2.5 s of
-   discharge, the flow is established ~0.4 s after the opening; the summary's rate is a linear fit of the
-   discharged volume over the second half of the discharge, 1.75-3 s), no fields or figures. Per run:
+   four mesh resolutions (`[mesh] size` / `fine_size` at the outlet: 0.1/0.04 to 0.035/0.014 m, each 1.4×
+   finer than the last, 3 to 8.6 cells across the outlet radius), discharging long enough for a steady rate
+   (`--end`, default 3 s: 2.5 s of discharge, the flow is established ~0.4 s after the opening; the summary's
+   rate is a linear fit of the discharged volume over the second half of the discharge, 1.75-3 s), no fields
+   or figures. Per run:
    nodes, steps, wall time, seconds per step by phase, remesh seconds per step, peak RSS, flow rate against
    its Beverloo band, volume change, and whether the rate is steady over the fitted window (the two halves
    of the window fitted separately).
@@ -32,7 +33,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import os
 import subprocess
 import sys
@@ -40,10 +40,12 @@ import time
 import tomllib
 from pathlib import Path
 
+from refinement import refinement_table
+
 RESULTS = Path(__file__).resolve().parent / "results"
 REPO = Path(__file__).resolve().parent.parent
 CASE = REPO / "cases" / "silo-quick.toml"
-SIZES = ((0.1, 0.04), (0.07, 0.028), (0.05, 0.02), (0.04, 0.016))
+SIZES = ((0.1, 0.04), (0.07, 0.028), (0.05, 0.02), (0.035, 0.014))   # each 1.4× finer than the last
 TOTALS = "timings_all_meshes.json"     # what the child's hook writes beside summary.json
 REMESH_PARTS = {"remesh: geometric": ("remesh",), "remesh: distribute + build": ("distribute", "build"),
                 "remesh: gather, transfer, load": ("gather", "transfer", "load")}
@@ -197,21 +199,13 @@ def breakdown(summary_path: Path, label: str, kind: str, extra: dict | None = No
 def convergence(sweep: list[dict]) -> dict:
     """Relative change of the flow rate between successive sizes (coarse to fine), and the observed order."""
     rows = sorted(sweep, key=lambda r: -r["size_m"])
-    rates = [r["volume_flow_rate_m3_s"] for r in rows]
-    changes = [{"from_nodes": a["nodes_first_output"], "to_nodes": b["nodes_first_output"],
-                "size_ratio": a["size_m"] / b["size_m"], "rate_change_rel": (qb - qa) / qa}
-               for a, b, qa, qb in zip(rows, rows[1:], rates, rates[1:])]
-    out = {"successive": changes}
-    if len(rows) >= 3:                                  # from the three finest sizes
-        d1, d2 = rates[-2] - rates[-3], rates[-1] - rates[-2]
-        r = math.sqrt(changes[-2]["size_ratio"] * changes[-1]["size_ratio"])
-        out["monotone"] = d1 * d2 > 0
-        out["contracting"] = abs(d2) < abs(d1)
-        if d1 * d2 > 0 and abs(d2) < abs(d1):
-            order = math.log(abs(d1 / d2)) / math.log(r)
-            out["observed_order"] = order
-            if order >= 0.5:                            # below that, an extrapolation means nothing
-                out["richardson_rate_m3_s"] = rates[-1] + d2 / (r ** order - 1.0)
+    table = refinement_table([r["size_m"] for r in rows], [r["volume_flow_rate_m3_s"] for r in rows])
+    out = {"successive": [{"from_nodes": a["nodes_first_output"], "to_nodes": b["nodes_first_output"],
+                           "size_ratio": change["size_ratio"], "rate_change_rel": change["change_rel"]}
+                          for a, b, change in zip(rows, rows[1:], table["successive"])]}
+    out.update({key: table[key] for key in ("monotone", "contracting", "observed_order") if key in table})
+    if "richardson_value" in table:
+        out["richardson_rate_m3_s"] = table["richardson_value"]
     return out
 
 
