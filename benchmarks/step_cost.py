@@ -7,12 +7,13 @@ node count and scheme (Impl-Ex: one linear solve per step; implicit: Newton on t
 script takes `--warmup` untimed steps (JIT compilation, MUMPS symbolic analysis) and then times
 `--steps` steps of Δt = 1 ms. With `--laws drucker_prager mu_i` the Impl-Ex step also runs the μ(I) law with
 the same static cone (μs = b1/√2, μ2 − μs = 0.26, I0 = 0.279, iron-ore pellets d = 12 mm, ρs = 3833 kg/m³),
-the two laws alternating at each node count so their ratio comes from one run. "Python side" is everything but assembly and the linear solve: the
+local or (`mu_i_nonlocal`) with the fluidity of A = 0.48, the laws alternating at each node count so their
+ratios come from one run. "Python side" is everything but assembly and the linear solve: the
 material update, state updates and checks, and whatever the phase timers do not cover.
 
     python3 benchmarks/step_cost.py                      # 1k-50k nodes, both schemes (~3 min)
     python3 benchmarks/step_cost.py --nodes 1000 6000    # a subset
-    python3 benchmarks/step_cost.py --schemes implex --laws drucker_prager mu_i --nodes 3000 12000 \
+    python3 benchmarks/step_cost.py --schemes implex --laws drucker_prager mu_i mu_i_nonlocal --nodes 3000 12000 \
         --out benchmarks/results/step_cost_laws.json     # μ(I) against Drucker–Prager
 
 Writes `benchmarks/results/step_cost.json` and `step_cost.png`.
@@ -45,9 +46,10 @@ PHASES = ("assemble", "solve", "material", "other", "untimed")
 def flow_law(law: str) -> mat.Hypoelastic:
     """The benchmark material: Drucker–Prager (b1 = 0.3) or μ(I) with the same static cone."""
     elastic = dict(shear_modulus=7e6, bulk_modulus=60e6, bulk_modulus_slope=0.0)
-    if law == "mu_i":
+    if law in ("mu_i", "mu_i_nonlocal"):
         return MuI(**elastic, mu_static=0.3 / np.sqrt(2.0), mu_dynamic=0.3 / np.sqrt(2.0) + 0.26,
-                   inertial_number_ref=0.279, grain_diameter=0.012, grain_density=3833.0)
+                   inertial_number_ref=0.279, grain_diameter=0.012, grain_density=3833.0,
+                   nonlocal_amplitude=0.48 if law == "mu_i_nonlocal" else 0.0)
     return mat.DruckerPrager(**elastic, friction=0.3, cohesion=0.0, relaxation_time=2e-7)
 
 
@@ -110,13 +112,14 @@ def chart(results: list[dict], path: Path) -> None:
 
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
     colours = {"assemble": "C0", "solve": "C1", "material": "C2", "other": "C3", "untimed": "C7"}
-    styles = {("implex", "drucker_prager"): "-", ("implicit", "drucker_prager"): "--", ("implex", "mu_i"): ":"}
+    styles = {("implex", "drucker_prager"): "-", ("implicit", "drucker_prager"): "--", ("implex", "mu_i"): ":",
+              ("implex", "mu_i_nonlocal"): "-."}
     for (scheme, law), style in styles.items():
         rows = sorted((r for r in results if r["scheme"] == scheme and r.get("law", "drucker_prager") == law),
                       key=lambda r: r["nodes"])
         if not rows:
             continue
-        name = scheme if law == "drucker_prager" else f"{scheme}, μ(I)"
+        name = {"drucker_prager": scheme, "mu_i": f"{scheme}, μ(I)", "mu_i_nonlocal": f"{scheme}, nonlocal μ(I)"}[law]
         nodes = [r["nodes"] for r in rows]
         left.loglog(nodes, [r["seconds_per_step"] for r in rows], "k" + style, marker="o", label=f"{name}: total")
         for phase in ("assemble", "solve", "material"):
@@ -145,15 +148,17 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--nodes", type=int, nargs="+", default=[1000, 3000, 6000, 12000, 25000, 50000])
     parser.add_argument("--schemes", nargs="+", default=["implex", "implicit"], choices=["implex", "implicit"])
-    parser.add_argument("--laws", nargs="+", default=["drucker_prager"], choices=["drucker_prager", "mu_i"],
-                        help="flow laws (μ(I) runs with the Impl-Ex scheme only)")
+    parser.add_argument("--laws", nargs="+", default=["drucker_prager"],
+                        choices=["drucker_prager", "mu_i", "mu_i_nonlocal"],
+                        help="flow laws (μ(I), local or nonlocal with A = 0.48, runs with the Impl-Ex scheme only)")
     parser.add_argument("--steps", type=int, default=10)
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--out", type=Path, default=RESULTS / "step_cost.json")
     args = parser.parse_args(argv)
     comm = MPI.COMM_WORLD
     results = []
-    runs = [(scheme, law) for scheme in args.schemes for law in args.laws if scheme == "implex" or law != "mu_i"]
+    runs = [(scheme, law) for scheme in args.schemes for law in args.laws
+            if scheme == "implex" or law == "drucker_prager"]
     for nodes in args.nodes:
         for scheme, law in runs:
             row = measure(nodes, scheme, args.steps, args.warmup, law=law)

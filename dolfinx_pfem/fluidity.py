@@ -9,8 +9,9 @@ and w the volume weight (2πr in axisymmetry). The reaction and source are integ
 the cell's stress lives. f couples g to the stress ratio of the same step, μ = μ_tr/(1 + k ḡ), so the
 constitutive update stays implicit in the stress (the local limit ℓ → 0 is the local return exactly; the
 explicit alternative, g from μ_n, is unstable where μ is near μs). Newton's method, with the reaction
-coefficient −f′ clipped at 0 so every linear system is symmetric positive definite, starts from the previous
-step's g on this mesh (else the local return's). Guarded by tests/test_fluidity.py.
+coefficient −f′ clipped at 0 so every linear system is symmetric positive definite, starts from the local
+return's fluidity, a root of every cell's f (from the previous step's g instead, twice the iterations were
+measured on a slumping cylinder: the old g lies where f′ > 0 in most cells). Guarded by tests/test_fluidity.py.
 """
 
 from __future__ import annotations
@@ -24,14 +25,17 @@ from petsc4py import PETSc
 
 from dolfinx_pfem.forms.kinematics import Kinematics
 
-TOLERANCE = 1e-6        # Newton stops when max |Δḡ| ≤ TOLERANCE · max ḡ (or all ḡ are 0)
+TOLERANCE = 1e-4        # Newton stops when max |Δḡ| ≤ TOLERANCE · max ḡ (or all ḡ are 0): 3–4 iterations
 MAX_ITERATIONS = 20
+# Symmetric positive definite: conjugate gradients with algebraic multigrid (robust from ℓ ≪ h, where the
+# reaction dominates, to ℓ ≫ h), converged far below the Newton tolerance.
+PETSC_OPTIONS = {"ksp_type": "cg", "pc_type": "hypre", "ksp_rtol": 1e-10}
 
 
 class FluidityField:
     """The fluidity problem of one mesh (P1 g, DG0 reaction and source), reassembled at every iteration."""
 
-    def __init__(self, msh, kinematics: Kinematics, cooperativity_length: float, petsc_options: dict):
+    def __init__(self, msh, kinematics: Kinematics, cooperativity_length: float):
         self.comm = msh.comm
         self.space = fem.FunctionSpace(msh, ("Lagrange", 1))
         cells = fem.FunctionSpace(msh, ("DG", 0))
@@ -39,7 +43,6 @@ class FluidityField:
         self.reaction = fem.Function(cells, name="fluidity_reaction")
         self.source = fem.Function(cells, name="fluidity_source")
         self.cell_dofs = self.space.dofmap.list.array.reshape(-1, 3)
-        self.has_guess = False
         self.iterations = 0
         g, phi = ufl.TrialFunction(self.space), ufl.TestFunction(self.space)
         w = kinematics.volume_weight()
@@ -55,10 +58,10 @@ class FluidityField:
         prefix = f"pfem_fluidity_{id(self)}_"
         self.ksp.setOptionsPrefix(prefix)
         options = PETSc.Options()
-        for key, value in petsc_options.items():
+        for key, value in PETSC_OPTIONS.items():
             options[f"{prefix}{key}"] = value
         self.ksp.setFromOptions()
-        for key in petsc_options:
+        for key in PETSC_OPTIONS:
             del options[f"{prefix}{key}"]
 
     def cell_values(self) -> np.ndarray:
@@ -68,8 +71,7 @@ class FluidityField:
     def solve(self, material, trial_deviator: np.ndarray, pressure: np.ndarray, dt: float) -> np.ndarray:
         """The step's fluidity per local cell (1/s) for the trial deviators (cells, 4) and pressures (cells,)."""
         ratio, relaxation, inertia = material.step_coefficients(trial_deviator, pressure, dt)
-        if not self.has_guess:
-            self._set_from_cells(material.local_fluidity(trial_deviator, pressure, dt))
+        self._set_from_cells(material.local_fluidity(trial_deviator, pressure, dt))
         for self.iterations in range(1, MAX_ITERATIONS + 1):
             before = self.cell_values()
             source, slope = material.fluidity_source(before, ratio, relaxation, inertia)
@@ -82,7 +84,6 @@ class FluidityField:
             scale = self.comm.allreduce(float(np.max(after, initial=0.0)), op=MPI.MAX)
             if change <= TOLERANCE * scale:
                 break
-        self.has_guess = True
         return self.cell_values()
 
     def _solve_linear(self) -> None:
@@ -98,7 +99,7 @@ class FluidityField:
         np.maximum(self.fluidity.x.array, 0.0, out=self.fluidity.x.array)
 
     def _set_from_cells(self, cell_fluidity: np.ndarray) -> None:
-        """Nodal g as the mean of the adjacent cells' values (a starting guess)."""
+        """Nodal g as the mean of the adjacent local cells' values (the starting guess)."""
         total = np.zeros(self.fluidity.x.array.size)
         count = np.zeros_like(total)
         np.add.at(total, self.cell_dofs, np.repeat(cell_fluidity[:, None], 3, axis=1))

@@ -334,8 +334,7 @@ class MixedStep:
         # The nonlocal μ(I) law's fluidity g, solved with the constitutive update (dolfinx_pfem/fluidity.py).
         self.fluidity = None
         if getattr(material, "nonlocal_amplitude", 0.0) > 0.0:
-            self.fluidity = FluidityField(msh, self.kinematics, material.cooperativity_length,
-                                          petsc_options or DEFAULT_PETSC_OPTIONS)
+            self.fluidity = FluidityField(msh, self.kinematics, material.cooperativity_length)
         self._update_geometry_coefficients()
 
     # ---------------------------------------------------------------- geometry helpers
