@@ -3,7 +3,8 @@
 The lab column of `cases/column.toml` (0.2 m wide sand on a rough floor, plane strain) at aspect ratios
 a = H/L0 = 0.5, 1 and 2 (heights 0.1, 0.2, 0.4 m) on three uniform meshes (`[mesh] size` 10, 7 and 5 mm,
 each 1.4× finer than the last), for each law: Drucker–Prager (`column`) and μ(I) (`column-mu-i`, with
-`--nonlocal-amplitude` A for the nonlocal fluidity law; 0 runs the local law). Each run stops once at rest.
+`--nonlocal-amplitude` A for the nonlocal fluidity law; 0 runs the local law). Each run stops once at rest
+(by t = 2 s at the latest; a run still moving then is flagged `at_rest: false`).
 Per run: the normalised runout ΔL/L0, the final height over H, nodes, steps and wall time; per (law, a): the
 successive changes, the observed order and the Richardson value (`refinement.py`), and the comparison with
 Lube et al. (JFM 2005: ΔL/L0 = 1.2 a for a < 1.8) and, at a = 2, with the Kratos PFEM μ(I) runout (2.80 at
@@ -45,7 +46,7 @@ def run_one(law: str, aspect: float, size: float, amplitude: float, workdir: Pat
     """One column run in a child process (the CLI); returns its headline numbers."""
     outdir = workdir / f"{law}_a{aspect:g}_h{size:g}"
     overrides = [f"column.height={aspect * WIDTH}", f"column.width={WIDTH}", f"mesh.size={size}",
-                 f"mesh.fine_size={size}", "output.fields=false", "output.figures=false"]
+                 f"mesh.fine_size={size}", "time.end=2.0", "output.fields=false", "output.figures=false"]
     if law == "mu_i":
         overrides.append(f"material.nonlocal_amplitude={amplitude}")
     if not (reuse and (outdir / "summary.json").exists()):
