@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ParticleMesh", "signed_areas", "boundary_edges_of", "element_size", "edge_lengths"]
+__all__ = ["ParticleMesh", "signed_areas", "boundary_edges_of", "edge_structure", "element_size",
+           "edge_lengths"]
 
 
 def signed_areas(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -25,28 +26,49 @@ def signed_areas(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
 
 
+def edge_structure(triangles: np.ndarray, n: int):
+    """The edges of a triangulation from one sort: ``(boundary, owner, unique)``.
+
+    ``boundary``: the edges used by exactly one triangle, oriented as in that triangle (material on the left
+    for counter-clockwise triangles) and sorted by (first node, second node); ``owner``: the slot ``3 t + i``
+    of each boundary edge (the edge opposite vertex ``i`` of triangle ``t``); ``unique``: every undirected
+    edge ``(low, high)``, sorted.  ``n`` is any bound above the largest node row.
+    """
+    t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    if t.shape[0] == 0:
+        e = np.empty((0, 2), np.int64)
+        return e, np.empty(0, np.int64), e
+    u = np.stack([t[:, 1], t[:, 2], t[:, 0]], axis=1).reshape(-1)    # slot 3t+i: opposite vertex i
+    v = np.stack([t[:, 2], t[:, 0], t[:, 1]], axis=1).reshape(-1)
+    key = np.minimum(u, v) * n + np.maximum(u, v)
+    order = np.argsort(key)
+    sorted_keys = key[order]
+    first = np.ones(sorted_keys.size, dtype=bool)
+    first[1:] = sorted_keys[1:] != sorted_keys[:-1]
+    last = np.ones(sorted_keys.size, dtype=bool)
+    last[:-1] = sorted_keys[1:] != sorted_keys[:-1]
+    unique_keys = sorted_keys[first]
+    unique = np.stack([unique_keys // n, unique_keys % n], axis=1)
+    owner = order[first & last]
+    boundary = np.stack([u[owner], v[owner]], axis=1)
+    by_nodes = np.argsort(boundary[:, 0] * n + boundary[:, 1])
+    return np.ascontiguousarray(boundary[by_nodes]), owner[by_nodes], unique
+
+
 def boundary_edges_of(triangles: np.ndarray, return_triangle: bool = False):
     """Edges used by exactly one triangle, oriented so that the material is on their left.
 
     For counter-clockwise triangles ``(a, b, c)`` the directed edges ``(a, b)``, ``(b, c)``,
     ``(c, a)`` have the triangle on their left, so a boundary edge keeps the direction it has in
-    its only triangle.  The result is sorted by (first node, second node) for determinism.
+    its only triangle.  The result is sorted by (first node, second node) for determinism
+    (:func:`edge_structure`, the one boundary extraction of the package).
 
     Returns ``edges (E, 2) int64`` and, if ``return_triangle``, also ``owner (E,) int64``, the row
     of the triangle each edge belongs to.
     """
     t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
-    m = t.shape[0]
-    directed = np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])       # (3M, 2)
-    owner = np.tile(np.arange(m, dtype=np.int64), 3)
-    key = np.sort(directed, axis=1)
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    inverse = np.asarray(inverse).reshape(-1)
-    single = counts[inverse] == 1
-    edges, owner = directed[single], owner[single]
-    order = np.lexsort((edges[:, 1], edges[:, 0]))
-    edges, owner = np.ascontiguousarray(edges[order]), owner[order]
-    return (edges, owner) if return_triangle else edges
+    edges, slots, _ = edge_structure(t, int(t.max()) + 1 if t.size else 1)
+    return (edges, slots // 3) if return_triangle else edges
 
 
 def edge_lengths(points: np.ndarray, edges: np.ndarray) -> np.ndarray:
