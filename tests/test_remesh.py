@@ -612,9 +612,9 @@ def test_a_film_too_thin_to_mesh_tears():
 def test_boundary_neighbourhood_through_a_pinch():
     """A square loop 0-1-2-3 and a pentagon 3-4-5-6-7 touching at node 3 (non-manifold): within 3 boundary edges
     of node 1 are 0, 2, 3 and, through the pinch, 4 and 7; nodes 5 and 6 (4 edges away) are not."""
-    from dolfinx_pfem.meshing.remesh import _boundary_neighbourhood
+    from dolfinx_pfem.meshing.remesh.merge import boundary_neighbourhood
 
-    Bx = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [3, 4], [4, 5], [5, 6], [6, 7], [7, 3]])
-    reach = _boundary_neighbourhood(Bx, 9).toarray() != 0
+    boundary = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [3, 4], [4, 5], [5, 6], [6, 7], [7, 3]])
+    reach = boundary_neighbourhood(boundary, 9).toarray() != 0
     assert reach[1, [0, 1, 2, 3, 4, 7]].all() and not reach[1, [5, 6, 8]].any()
     assert (reach == reach.T).all()
