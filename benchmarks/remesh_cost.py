@@ -32,6 +32,7 @@ from record import write_record
 
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.meshing import initial
+from dolfinx_pfem.meshing.remesh import RemeshOptions
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
 from dolfinx_pfem.solver import DirichletCondition, MixedStep
 
@@ -74,7 +75,7 @@ def measure(nodes: int, repeats: int, case: str) -> dict:
     comm = MPI.COMM_WORLD
     size = float(np.sqrt(NODES_PER_INVERSE_SIZE2 / nodes))
     domain = PfemDomain(comm, initial.rectangle(WIDTH, HEIGHT, size, comm=comm), build,
-                        RemeshSettings(target_size=size, every=0, min_quality=0.0))
+                        RemeshSettings(target_size=size, every=0, options=RemeshOptions(min_quality=0.0)))
     steps(domain, 3)                                   # JIT, symbolic factorisation
     step_seconds = steps(domain, 3)
     samples = []

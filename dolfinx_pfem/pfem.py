@@ -1,11 +1,11 @@
 """PFEM remeshing of a running simulation: the particles, the step built on them, and the volume ledger.
 
 A `PfemDomain` owns rank 0's particle mesh and the distributed `MixedStep` built from it. Its
-`remesh()` is one PFEM remesh (DESIGN §6), collective:
+`remesh()` is one PFEM remesh, collective:
 
 1. gather the state to rank 0 as particle data (`particle_state.gather_state`);
 2. remesh the moved particles there (`meshing.remesh.remesh`: sinks, removal, insertion, Delaunay
-   with the material-surface boundary or the alpha shape, smoothing);
+   with the material-surface boundary or the alpha shape, merging, smoothing);
 3. transfer the data: particles keep their own velocity, acceleration and pressure, new ones
    interpolate; cell history by the containing old cell or the conservative projection
    (`meshing.transfer`);
@@ -39,7 +39,7 @@ from mpi4py import MPI
 from dolfinx_pfem.errors import SimulationError
 from dolfinx_pfem.meshing.particles import ParticleMesh
 from dolfinx_pfem.meshing.quality import shape_metric
-from dolfinx_pfem.meshing.remesh import RemeshReport, remesh
+from dolfinx_pfem.meshing.remesh import RemeshOptions, RemeshReport, remesh
 from dolfinx_pfem.meshing.to_dolfinx import DolfinxMesh, to_dolfinx_mesh
 from dolfinx_pfem.meshing.transfer import locate_points, transfer_cells, transfer_nodal
 from dolfinx_pfem.particle_state import CELL_FIELDS, ParticleState, gather_state, load_state
@@ -73,25 +73,19 @@ class RemeshSettings:
     Attributes:
         target_size: element size (longest edge), m: a number, a `meshing.remesh.SizeField` or a callable.
         every: remesh every this many steps (0: only on the quality trigger).
-        min_quality: remesh when the worst shape metric (1 equilateral, 0 degenerate) falls below this.
-        boundary: ``"material_surface"`` (the paper's) or ``"alpha_shape"``.
-        alpha: alpha-shape factor (circumradius < alpha · size).
-        smoothing: Laplacian smoothing of poor patches.
+        options: the geometric remesh's `meshing.remesh.RemeshOptions` (boundary method, alpha, smoothing,
+            merging, ...); its ``min_quality`` (worst shape metric, 1 equilateral, 0 degenerate) is also the
+            quality trigger. The domain's `axisymmetric` replaces the one given here.
         cell_transfer: ``"containing_cell"`` or ``"projection"`` (conservative, smears).
         sinks: predicates (N, 2) points → (N,) bool; material in them leaves the domain.
-        merge_factor: material-surface merging where boundary portions meet (0: off; `meshing.remesh.remesh`).
         obstacles: predicates (N, 2) points, t → (N,) bool, true inside the rigid tools at time t: no merge there.
     """
 
     target_size: object
     every: int = 10
-    min_quality: float = 0.3
-    boundary: str = "material_surface"
-    alpha: float = 1.4
-    smoothing: bool = True
+    options: RemeshOptions = field(default_factory=RemeshOptions)
     cell_transfer: str = "containing_cell"
     sinks: Sequence[Callable] = ()
-    merge_factor: float = 0.0
     obstacles: Sequence[Callable] = ()
 
     @classmethod
@@ -99,9 +93,10 @@ class RemeshSettings:
                   obstacles: Sequence[Callable] = ()) -> "RemeshSettings":
         """Settings from a case's `[mesh]` section (`config.MeshConfig`), a size field, the scene's sinks and
         its obstacles (`(points, t) -> inside a tool`)."""
-        return cls(target_size=target_size, every=mesh.remesh_every, min_quality=mesh.min_quality,
-                   boundary=mesh.boundary, alpha=mesh.alpha, cell_transfer=mesh.cell_transfer, sinks=tuple(sinks),
-                   merge_factor=mesh.merge_factor, obstacles=tuple(obstacles))
+        options = replace(RemeshOptions(), boundary=mesh.boundary, alpha=mesh.alpha, min_quality=mesh.min_quality,
+                          merge_factor=mesh.merge_factor)
+        return cls(target_size=target_size, every=mesh.remesh_every, options=options,
+                   cell_transfer=mesh.cell_transfer, sinks=tuple(sinks), obstacles=tuple(obstacles))
 
 
 @dataclass
@@ -239,7 +234,7 @@ class PfemDomain:
         every = self.settings.every
         if every and self.steps_since_remesh >= every:
             return True
-        threshold = np.minimum(self.settings.min_quality, QUALITY_DEGRADATION * self.shape_after_remesh)
+        threshold = np.minimum(self.settings.options.min_quality, QUALITY_DEGRADATION * self.shape_after_remesh)
         return bool(self.comm.allreduce(bool((self.cell_shapes() < threshold).any()), op=MPI.LOR))
 
     def step_timings(self) -> dict:
@@ -276,10 +271,8 @@ class PfemDomain:
         if self.comm.rank == 0:
             s = self.settings
             t1 = clock()
-            new_mesh, report = remesh(state.mesh, s.target_size, sinks=s.sinks, boundary=s.boundary, alpha=s.alpha,
-                                      min_quality=s.min_quality, smoothing=s.smoothing,
-                                      axisymmetric=self.axisymmetric, next_id=self.next_id,
-                                      merge_factor=s.merge_factor,
+            new_mesh, report = remesh(state.mesh, s.target_size, replace(s.options, axisymmetric=self.axisymmetric),
+                                      sinks=s.sinks, next_id=self.next_id,
                                       obstacles=[partial(inside, t=state.time) for inside in s.obstacles])
             t2 = clock()
             # One transfer call per kind of data: the point location is done once for all fields.

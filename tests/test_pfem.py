@@ -11,7 +11,7 @@ from mpi4py import MPI
 
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.meshing import initial
-from dolfinx_pfem.meshing.remesh import Box
+from dolfinx_pfem.meshing.remesh import Box, RemeshOptions
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
 from dolfinx_pfem.solver import DirichletCondition, MixedStep
 
@@ -70,7 +70,7 @@ def test_rest_state_survives_fifty_remeshes(target):
     comm = MPI.COMM_WORLD
     supports = [DirichletCondition(initial.AXIS, 0), DirichletCondition(initial.WALL, 0),
                 DirichletCondition(initial.BOTTOM, 1)]
-    settings = RemeshSettings(target_size=target, every=0, min_quality=0.0)
+    settings = RemeshSettings(target_size=target, every=0, options=RemeshOptions(min_quality=0.0))
     domain = PfemDomain(comm, initial.rectangle(1.0, 1.0, 0.1, comm=comm),
                         column_builder("axisymmetric", 1.0, supports), settings, axisymmetric=True)
     run(domain, 5e-3, 100, store_reactions=True)
@@ -163,9 +163,18 @@ def test_settings_from_the_case_file():
     case = load_case("silo-quick", ["mesh.remesh_every=7", "mesh.boundary=alpha_shape", "mesh.alpha=1.6",
                                     "mesh.min_quality=0.25", "mesh.cell_transfer=projection"])
     settings = RemeshSettings.from_case(case.mesh, target_size=0.1, sinks=(Box(ymax=0.0),))
-    assert (settings.every, settings.boundary, settings.alpha, settings.min_quality, settings.cell_transfer) == \
+    options = settings.options
+    assert (settings.every, options.boundary, options.alpha, options.min_quality, settings.cell_transfer) == \
         (7, "alpha_shape", 1.6, 0.25, "projection")
     assert settings.target_size == 0.1 and len(settings.sinks) == 1
+
+
+def test_case_file_defaults_are_the_remesh_options():
+    """A case that sets none of the `[mesh]` remesh keys remeshes with `RemeshOptions`' own defaults (the case
+    schema repeats them for its documentation; this keeps the two the same)."""
+    from dolfinx_pfem.config import MeshConfig
+
+    assert RemeshSettings.from_case(MeshConfig(), target_size=0.1).options == RemeshOptions()
 
 
 def test_tracers_follow_the_material_through_remeshes():
