@@ -1,17 +1,20 @@
 """The granular fluidity g (1/s) of the nonlocal μ(I) law on one mesh: ℓ² ∇²g + f(g) = 0, solved at each step.
 
-One job: given the step's trial deviators and pressures (one per cell), find the nodal P1 field g with
+One job: given the step's trial deviators and pressures (one per cell), find the cellwise field g with
 
-  ∫ w ℓ² ∇g·∇φ dA − ∫ w f(ḡ) φ dA = 0   for every P1 φ,   ∇g·n = 0 on the whole boundary,
+  Σ_F w_F ℓ² |F| (g_K − g_L)/d_KL [φ]_F + ∫ w f(g) φ dA = 0   for every cellwise φ,
 
-where ḡ is g at the cell's centroid (the mean of its vertex values), f is `MuI.fluidity_source` of the cell
-and w the volume weight (2πr in axisymmetry). The reaction and source are integrated at the centroid, where
-the cell's stress lives. f couples g to the stress ratio of the same step, μ = μ_tr/(1 + k ḡ), so the
-constitutive update stays implicit in the stress (the local limit ℓ → 0 is the local return exactly; the
-explicit alternative, g from μ_n, is unstable where μ is near μs). Newton's method, with the reaction
-coefficient −f′ clipped at 0 so every linear system is symmetric positive definite, starts from the local
-return's fluidity, a root of every cell's f (from the previous step's g instead, twice the iterations were
-measured on a slumping cylinder: the old g lies where f′ > 0 in most cells). Guarded by tests/test_fluidity.py.
+a two-point finite-volume flux across each interior facet F between cells K and L (d_KL the distance of
+their centroids, w the volume weight, 2πr in axisymmetry) and no flux through the boundary (∇g·n = 0). f is
+`MuI.fluidity_source` of the cell. g lives where the stress lives, one value per cell, so that as ℓ → 0 each
+cell's equation is its own f(g) = 0: the local return exactly (a P1 field with the source at the centroids
+does not have this limit: on the tiny silo at A = 0.01 it let out 3.2 litres where the local law lets out 1.45).
+f couples g to the stress ratio of the same step, μ = μ_tr/(1 + k g), so the constitutive update stays
+implicit in the stress (the explicit alternative, g from μ_n, is unstable where μ is near μs). Newton's
+method, with the reaction coefficient −f′ clipped at 0 so every linear system is symmetric positive definite,
+starts from the local return's fluidity, a root of every cell's f (from the previous step's g instead, twice
+the iterations were measured on a slumping cylinder: the old g lies where f′ > 0 in most cells). Guarded by
+tests/test_fluidity.py.
 """
 
 from __future__ import annotations
@@ -33,24 +36,26 @@ PETSC_OPTIONS = {"ksp_type": "cg", "pc_type": "hypre", "ksp_rtol": 1e-10}
 
 
 class FluidityField:
-    """The fluidity problem of one mesh (P1 g, DG0 reaction and source), reassembled at every iteration."""
+    """The fluidity problem of one mesh (DG0 g, reaction and source), reassembled at every iteration."""
 
     def __init__(self, msh, kinematics: Kinematics, cooperativity_length: float):
         self.comm = msh.comm
-        self.space = fem.FunctionSpace(msh, ("Lagrange", 1))
-        cells = fem.FunctionSpace(msh, ("DG", 0))
+        self.msh = msh
+        self.space = fem.FunctionSpace(msh, ("DG", 0))
         self.fluidity = fem.Function(self.space, name="fluidity")
-        self.reaction = fem.Function(cells, name="fluidity_reaction")
-        self.source = fem.Function(cells, name="fluidity_source")
-        self.cell_dofs = self.space.dofmap.list.array.reshape(-1, 3)
+        self.reaction = fem.Function(self.space, name="fluidity_reaction")
+        self.source = fem.Function(self.space, name="fluidity_source")
+        self.centroids = fem.Function(fem.VectorFunctionSpace(msh, ("DG", 0)), name="centroids")
+        self.cell_nodes = msh.geometry.dofmap.array.reshape(-1, 3)
         self.iterations = 0
         g, phi = ufl.TrialFunction(self.space), ufl.TestFunction(self.space)
         w = kinematics.volume_weight()
-        centroid = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": 1})
-        length = fem.Constant(msh, PETSc.ScalarType(cooperativity_length))
-        self.a = fem.form(w * length**2 * ufl.inner(ufl.grad(g), ufl.grad(phi)) * ufl.dx
-                          + w * self.reaction * g * phi * centroid)
-        self.L = fem.form(w * self.source * phi * centroid)
+        offset = self.centroids("+") - self.centroids("-")
+        transmissibility = fem.Constant(msh, PETSc.ScalarType(cooperativity_length**2)) / ufl.sqrt(
+            ufl.inner(offset, offset))
+        self.a = fem.form(w * transmissibility * ufl.jump(g) * ufl.jump(phi) * ufl.dS
+                          + w * self.reaction * g * phi * ufl.dx)
+        self.L = fem.form(w * self.source * phi * ufl.dx)
         self.A = fem_petsc.create_matrix(self.a)
         self.b = fem_petsc.create_vector(self.L)
         self.ksp = PETSc.KSP().create(self.comm)
@@ -64,27 +69,24 @@ class FluidityField:
         for key in PETSC_OPTIONS:
             del options[f"{prefix}{key}"]
 
-    def cell_values(self) -> np.ndarray:
-        """ḡ per local cell (owned then ghost), 1/s."""
-        return self.fluidity.x.array[self.cell_dofs].mean(axis=1)
-
     def solve(self, material, trial_deviator: np.ndarray, pressure: np.ndarray, dt: float) -> np.ndarray:
         """The step's fluidity per local cell (1/s) for the trial deviators (cells, 4) and pressures (cells,)."""
         ratio, relaxation, inertia = material.step_coefficients(trial_deviator, pressure, dt)
-        self._set_from_cells(material.local_fluidity(trial_deviator, pressure, dt))
+        self.centroids.x.array[:] = self.msh.geometry.x[self.cell_nodes, :2].mean(axis=1).ravel()
+        g = self.fluidity.x.array
+        g[:] = material.local_fluidity(trial_deviator, pressure, dt)
         for self.iterations in range(1, MAX_ITERATIONS + 1):
-            before = self.cell_values()
+            before = g.copy()
             source, slope = material.fluidity_source(before, ratio, relaxation, inertia)
             reaction = np.maximum(-slope, 0.0)
             self.reaction.x.array[:] = reaction
             self.source.x.array[:] = source + reaction * before
             self._solve_linear()
-            after = self.cell_values()
-            change = self.comm.allreduce(float(np.max(np.abs(after - before), initial=0.0)), op=MPI.MAX)
-            scale = self.comm.allreduce(float(np.max(after, initial=0.0)), op=MPI.MAX)
+            change = self.comm.allreduce(float(np.max(np.abs(g - before), initial=0.0)), op=MPI.MAX)
+            scale = self.comm.allreduce(float(np.max(g, initial=0.0)), op=MPI.MAX)
             if change <= TOLERANCE * scale:
                 break
-        return self.cell_values()
+        return g.copy()
 
     def _solve_linear(self) -> None:
         self.A.zeroEntries()
@@ -97,14 +99,6 @@ class FluidityField:
         self.ksp.solve(self.b, self.fluidity.vector)
         self.fluidity.x.scatter_forward()
         np.maximum(self.fluidity.x.array, 0.0, out=self.fluidity.x.array)
-
-    def _set_from_cells(self, cell_fluidity: np.ndarray) -> None:
-        """Nodal g as the mean of the adjacent local cells' values (the starting guess)."""
-        total = np.zeros(self.fluidity.x.array.size)
-        count = np.zeros_like(total)
-        np.add.at(total, self.cell_dofs, np.repeat(cell_fluidity[:, None], 3, axis=1))
-        np.add.at(count, self.cell_dofs, 1.0)
-        self.fluidity.x.array[:] = np.divide(total, count, out=np.zeros_like(total), where=count > 0)
 
     def destroy(self) -> None:
         self.ksp.destroy()
