@@ -9,7 +9,9 @@ script takes `--warmup` untimed steps (JIT compilation, MUMPS symbolic analysis)
 the same static cone (μs = b1/√2, μ2 − μs = 0.26, I0 = 0.279, iron-ore pellets d = 12 mm, ρs = 3833 kg/m³),
 local or (`mu_i_nonlocal`) with the fluidity of A = 0.48, the laws alternating at each node count so their
 ratios come from one run. "Python side" is everything but assembly and the linear solve: the
-material update, state updates and checks, and whatever the phase timers do not cover.
+material update, state updates and checks, and whatever the phase timers do not cover. Each row also has
+the process's CPU seconds per step (`time.process_time`), less disturbed than wall time when other jobs share
+the machine.
 
     python3 benchmarks/step_cost.py                      # 1k-50k nodes, both schemes (~3 min)
     python3 benchmarks/step_cost.py --nodes 1000 6000    # a subset
@@ -73,12 +75,13 @@ def measure(nodes: int, scheme: str, steps: int, warmup: int, dt: float = 1e-3, 
         time_now += advance(step, dt, control, time_now)
     step.timings.__init__()
     comm.Barrier()
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     simulated = 0.0
     while step.timings.steps < steps:
         taken = advance(step, dt, control, time_now)
         time_now += taken
         simulated += taken
+    cpu = time.process_time() - cpu_start
     comm.Barrier()
     wall = time.perf_counter() - start
     t = step.timings
@@ -97,6 +100,7 @@ def measure(nodes: int, scheme: str, steps: int, warmup: int, dt: float = 1e-3, 
         "simulated_s": simulated,
         "linear_solves_per_step": t.iterations / steps,
         "seconds_per_step": total,
+        "cpu_seconds_per_step": comm.allreduce(cpu, op=MPI.MAX) / steps,
         "phase_seconds_per_step": per_step,
         "python_share": (total - per_step["assemble"] - per_step["solve"]) / total,
     }
@@ -166,6 +170,7 @@ def main(argv=None) -> int:
             if comm.rank == 0:
                 phases = " ".join(f"{p} {1e3 * row['phase_seconds_per_step'][p]:.1f}" for p in PHASES)
                 print(f"{row['nodes']:6d} nodes {scheme:8s} {law:14s} {1e3 * row['seconds_per_step']:8.1f} ms/step "
+                      f"(CPU {1e3 * row['cpu_seconds_per_step']:.1f}) "
                       f"({phases} ms; {row['linear_solves_per_step']:.2f} solves/step) "
                       f"python {100 * row['python_share']:.1f} %", flush=True)
     if write_record(args.out, results, comm):

@@ -28,36 +28,37 @@ from petsc4py import PETSc
 
 from dolfinx_pfem.forms.kinematics import Kinematics
 
-TOLERANCE = 1e-4        # Newton stops when max |Δḡ| ≤ TOLERANCE · max ḡ (or all ḡ are 0): 3–4 iterations
+TOLERANCE = 1e-4        # Newton stops when max |Δg| ≤ TOLERANCE · max g (or all g are 0): 3–4 iterations
 MAX_ITERATIONS = 20
-# Symmetric positive definite: conjugate gradients with algebraic multigrid (robust from ℓ ≪ h, where the
-# reaction dominates, to ℓ ≫ h), converged far below the Newton tolerance.
-PETSC_OPTIONS = {"ksp_type": "cg", "pc_type": "hypre", "ksp_rtol": 1e-10}
+# Symmetric positive definite: conjugate gradients with symmetric SOR sweeps (per process), converged far below
+# the Newton tolerance. Measured on the slumping cylinder of benchmarks/step_cost.py at 12k nodes (CPU per
+# step, Drucker–Prager's 240 ms): SOR 254, Jacobi 273 (at 1e-6), GAMG 290, BoomerAMG 350–500 (its setup).
+PETSC_OPTIONS = {"ksp_type": "cg", "pc_type": "sor", "ksp_rtol": 1e-8}
 
 
 class FluidityField:
-    """The fluidity problem of one mesh (DG0 g, reaction and source), reassembled at every iteration."""
+    """The fluidity problem of one mesh: DG0 g, the flux matrix assembled once per step, the reaction and the
+    source of each Newton iteration set per cell (a DG0 mass matrix is diagonal)."""
 
     def __init__(self, msh, kinematics: Kinematics, cooperativity_length: float):
         self.comm = msh.comm
         self.msh = msh
+        self.axisymmetric = kinematics.axisymmetric
         self.space = fem.FunctionSpace(msh, ("DG", 0))
         self.fluidity = fem.Function(self.space, name="fluidity")
-        self.reaction = fem.Function(self.space, name="fluidity_reaction")
-        self.source = fem.Function(self.space, name="fluidity_source")
         self.centroids = fem.Function(fem.VectorFunctionSpace(msh, ("DG", 0)), name="centroids")
         self.cell_nodes = msh.geometry.dofmap.array.reshape(-1, 3)
+        self.owned = msh.topology.index_map(2).size_local
         self.iterations = 0
         g, phi = ufl.TrialFunction(self.space), ufl.TestFunction(self.space)
-        w = kinematics.volume_weight()
         offset = self.centroids("+") - self.centroids("-")
         transmissibility = fem.Constant(msh, PETSc.ScalarType(cooperativity_length**2)) / ufl.sqrt(
             ufl.inner(offset, offset))
-        self.a = fem.form(w * transmissibility * ufl.jump(g) * ufl.jump(phi) * ufl.dS
-                          + w * self.reaction * g * phi * ufl.dx)
-        self.L = fem.form(w * self.source * phi * ufl.dx)
-        self.A = fem_petsc.create_matrix(self.a)
-        self.b = fem_petsc.create_vector(self.L)
+        self.flux = fem.form(kinematics.volume_weight() * transmissibility * ufl.jump(g) * ufl.jump(phi) * ufl.dS)
+        self.A = fem_petsc.create_matrix(self.flux)
+        self.b = self.fluidity.vector.duplicate()
+        self.flux_diagonal = self.A.createVecLeft()
+        self.diagonal = self.A.createVecLeft()
         self.ksp = PETSc.KSP().create(self.comm)
         self.ksp.setOperators(self.A)
         prefix = f"pfem_fluidity_{id(self)}_"
@@ -72,35 +73,38 @@ class FluidityField:
     def solve(self, material, trial_deviator: np.ndarray, pressure: np.ndarray, dt: float) -> np.ndarray:
         """The step's fluidity per local cell (1/s) for the trial deviators (cells, 4) and pressures (cells,)."""
         ratio, relaxation, inertia = material.step_coefficients(trial_deviator, pressure, dt)
-        self.centroids.x.array[:] = self.msh.geometry.x[self.cell_nodes, :2].mean(axis=1).ravel()
+        mass = self._update_geometry()[: self.owned]
         g = self.fluidity.x.array
         g[:] = material.local_fluidity(trial_deviator, pressure, dt)
         for self.iterations in range(1, MAX_ITERATIONS + 1):
             before = g.copy()
             source, slope = material.fluidity_source(before, ratio, relaxation, inertia)
-            reaction = np.maximum(-slope, 0.0)
-            self.reaction.x.array[:] = reaction
-            self.source.x.array[:] = source + reaction * before
-            self._solve_linear()
+            reaction = np.maximum(-slope, 0.0)[: self.owned]
+            self.diagonal.array[:] = self.flux_diagonal.array + mass * reaction
+            self.A.setDiagonal(self.diagonal, addv=PETSc.InsertMode.INSERT_VALUES)
+            self.b.array[:] = mass * (source[: self.owned] + reaction * before[: self.owned])
+            self.ksp.solve(self.b, self.fluidity.vector)
+            self.fluidity.x.scatter_forward()
+            np.maximum(g, 0.0, out=g)
             change = self.comm.allreduce(float(np.max(np.abs(g - before), initial=0.0)), op=MPI.MAX)
             scale = self.comm.allreduce(float(np.max(g, initial=0.0)), op=MPI.MAX)
             if change <= TOLERANCE * scale:
                 break
         return g.copy()
 
-    def _solve_linear(self) -> None:
+    def _update_geometry(self) -> np.ndarray:
+        """Centroids and flux matrix of the current configuration; returns ∫ w dA per local cell (m², m³)."""
+        vertices = self.msh.geometry.x[self.cell_nodes, :2]
+        centroids = vertices.mean(axis=1)
+        self.centroids.x.array[:] = centroids.ravel()
+        e1, e2 = vertices[:, 1] - vertices[:, 0], vertices[:, 2] - vertices[:, 0]
+        area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
         self.A.zeroEntries()
-        fem_petsc.assemble_matrix(self.A, self.a)
+        fem_petsc.assemble_matrix(self.A, self.flux)
         self.A.assemble()
-        with self.b.localForm() as local:
-            local.set(0.0)
-        fem_petsc.assemble_vector(self.b, self.L)
-        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        self.ksp.solve(self.b, self.fluidity.vector)
-        self.fluidity.x.scatter_forward()
-        np.maximum(self.fluidity.x.array, 0.0, out=self.fluidity.x.array)
+        self.A.getDiagonal(self.flux_diagonal)
+        return area * (2.0 * np.pi * centroids[:, 0] if self.axisymmetric else 1.0)
 
     def destroy(self) -> None:
-        self.ksp.destroy()
-        self.A.destroy()
-        self.b.destroy()
+        for handle in (self.ksp, self.A, self.b, self.flux_diagonal, self.diagonal):
+            handle.destroy()
