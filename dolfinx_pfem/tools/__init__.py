@@ -40,7 +40,7 @@ Modules
 with rounded convex corners), :class:`OutletFloor` + :class:`Gate` = :class:`SiloBottom` (flat floor with a
 rounded outlet lip and a gate that opens at a given time)), :mod:`~.drum` (:class:`Drum`: shell with semicircular
 lifters, rotating), :mod:`~.disk` (:class:`Disk`: free rigid rod with a mutable :class:`RigidState`),
-:mod:`~.toolset` (:class:`ToolSet`, alias :data:`Union`: evaluates several tools and returns the closest per point) and
+:mod:`~.toolset` (:class:`ToolSet`: evaluates several tools and returns the closest per point) and
 :mod:`~.builders` (:func:`silo_tools` and :func:`mill_tools` build the scenes' sets). Every public name is
 importable from this package.
 """
@@ -51,7 +51,7 @@ from dolfinx_pfem.tools.disk import Disk, RigidState
 from dolfinx_pfem.tools.drum import Drum
 from dolfinx_pfem.tools.motion import Motion, Ramp
 from dolfinx_pfem.tools.shapes import CylinderWall, Gate, OutletFloor, Plane, Polygon, SiloBottom
-from dolfinx_pfem.tools.toolset import ToolSet, Union
+from dolfinx_pfem.tools.toolset import ToolSet
 
 __all__ = ["GRAVITY", "Ramp", "Motion", "Tool", "Plane", "CylinderWall", "Polygon", "OutletFloor", "Gate",
-           "SiloBottom", "Drum", "RigidState", "Disk", "ToolSet", "Union", "critical_speed", "silo_tools", "mill_tools"]
+           "SiloBottom", "Drum", "RigidState", "Disk", "ToolSet", "critical_speed", "silo_tools", "mill_tools"]

@@ -17,8 +17,6 @@ from dolfinx_pfem.tools.motion import Motion
 #: standard gravity (m/s²), acting along −y
 GRAVITY = 9.81
 
-_TINY = 1e-300  # guards divisions by a zero length (points exactly at a centre or on a sharp surface)
-
 
 def _points(points) -> np.ndarray:
     """``(N, 2)`` float view of the points (``(N, 3)`` loses its third column; ``(2,)`` becomes ``(1, 2)``)."""
@@ -120,12 +118,6 @@ class Tool:
         """The rigid velocity field ``v_c + ω × (x − c)`` at the query points themselves, ``(N, 2)`` m/s."""
         x = _points(points)
         return self.centre_velocity(t)[None, :] + _cross(self.angular_velocity(t), x - self.centre(t))
-
-    def closest_point(self, points, t: float = 0.0) -> np.ndarray:
-        """Nearest surface point ``x − d ∇d``, ``(N, 2)`` (nan where the tool is absent)."""
-        x = _points(points)
-        d, n, _ = self._geometry(x, t)
-        return x - d[:, None] * n
 
     def linearised_gap(self, points, displacement_increment, t: float = 0.0) -> np.ndarray:
         """``g = d(x, t) + ∇d(x, t)·Δu`` (DESIGN §5) for points at ``x`` moving by ``Δu`` ``(N, 2)``."""

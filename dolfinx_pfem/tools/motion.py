@@ -60,12 +60,10 @@ class _History:
         self.size = size
         zero = 0.0 if size == 1 else np.zeros(size)
         if rate is None and integral is None:
-            self.rate_fn, self.integral_fn, self.is_zero = (lambda t: zero), (lambda t: zero), True
+            self.rate_fn, self.integral_fn = (lambda t: zero), (lambda t: zero)
             return
-        self.is_zero = False
         if rate is not None and not callable(rate):
             c = float(rate) if size == 1 else np.asarray(rate, dtype=float).reshape(size)
-            self.is_zero = integral is None and not np.any(c)
             self.rate_fn = lambda t: c
             self.integral_fn = integral or (lambda t: c * float(t))
             return
@@ -119,14 +117,6 @@ class Motion:
         self.origin = np.asarray(centre, dtype=float).reshape(2)
         self._v = _History(velocity, displacement, size=2)
         self._w = _History(angular_velocity, angle, size=1)
-
-    @property
-    def rotates(self) -> bool:
-        return not self._w.is_zero
-
-    @property
-    def translates(self) -> bool:
-        return not self._v.is_zero
 
     def centre(self, t: float) -> np.ndarray:
         return self.origin + self._v.integral(t)

@@ -123,7 +123,3 @@ class ToolSet:
 
     def __repr__(self):
         return f"ToolSet({self.tools!r})"
-
-
-#: a union of tools (the free region is the intersection of theirs): the same thing as :class:`ToolSet`
-Union = ToolSet
