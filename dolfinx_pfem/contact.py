@@ -30,8 +30,9 @@ plane strain, full ring in axisymmetry), from which tool forces and torques are 
 
 Each node is held by its closest tool (the first constraint layer) and, if the tool set has corner pairs
 (`tools.ToolSet`), by the closest tool's partner as well (a second layer with its own fields and status): at the
-silo's wall-floor corner the closest tool alone left the node free to slide along it, and with little internal
-friction (b1 ≤ 0.1) the corner node sank into the floor until an element inverted.
+silo's wall-floor corner the closest tool alone leaves the node free to slide along it, and with little internal
+friction (b1 ≤ 0.1) the corner node sinks into the floor until an element inverts.
+tests/test_silo_scene.py::test_frictionless_fill_on_a_smooth_wall_is_hydrostatic guards it (b1 = 0 at rest).
 """
 
 from __future__ import annotations
@@ -324,8 +325,9 @@ class ContactState:
 
     def _update_surface_radius(self, length: np.ndarray) -> None:
         """r̃_i = ∫_Γ φ_i r ds / ∫_Γ φ_i ds at the boundary nodes (r elsewhere), m: with it the nodal rule integrates
-        φ_i 2π r exactly, where 2π r at the node gave an axis node no contact force at all (r = 0) and a frictionless
-        fill sank through the gate there."""
+        φ_i 2π r exactly; 2π r at the node would give an axis node no contact force at all (r = 0), and a
+        frictionless fill would sink through the gate there. Guarded by tests/test_contact.py::
+        test_axisymmetric_contact_weights_integrate_the_ring_exactly."""
         moment = _assemble(self._radius_moment)[self.q_dof]
         radius = self.msh.geometry.x[:, 0]
         on_boundary = length > 0.0

@@ -16,8 +16,8 @@ Conventions
   ``Δu_r / r`` (axisymmetric) or 0 (plane strain); the entries coupling index 2 to the plane must be zero.
   ``ΔF = I + ∇Δu``.
 
-Kinematic input (deviation from the brief: two accepted shapes)
----------------------------------------------------------------
+Kinematic input (two accepted shapes)
+-------------------------------------
 ``trial_deviator``, ``update_stress`` and ``integrate_strain_path`` take the increment either as
 
 * a displacement-increment gradient ``(..., 3, 3)``: finite increment, the old stress is transported exactly,
@@ -29,10 +29,12 @@ Kinematic input (deviation from the brief: two accepted shapes)
 The forms use the linearised transport ``σ + ∇Δu σ + σ ∇Δuᵀ`` and ``sym ∇Δu``, which agree with the material
 update to first order in ∇Δu; the stress that is stored (and so accumulates over steps) is the material update's.
 Plain ``sym ∇Δu`` would not be objective at second order: a rigid rotation by θ gives ``(cos θ − 1)`` normal
-strains each step, which drove a rigidly turning mill charge to the yield cone in ~13 steps.
+strains each step, which accumulate in a rigidly turning mill charge into a spurious deviator that reaches the
+yield cone. ``tests/test_objectivity.py`` guards the invariant: the strain increment of a rigid rotation is zero
+and a block turned ten revolutions at the mill's step angle stays stress-free.
 
-Update per step (DESIGN §3)
----------------------------
+Update per step
+---------------
 1. ``σ̂`` as above; 2. ``s_tr = dev σ̂ + 2G dev Δε``;
 3. radial return to the cone at the GIVEN mean stress ``p`` (in the u-p solver ``p`` is the solved field):
    ``R = max(b2 − b1 p, 0)``, ``α = min(1, R/‖s_tr‖)``, ``s_ep = α s_tr``, dimensionless multiplier
@@ -42,8 +44,9 @@ Update per step (DESIGN §3)
 
 Apex / tension (``b2 − b1 p ≤ 0``): ``R = 0``, ``s_ep = 0``, ``α = 0`` and the multiplier is capped at
 ``MAX_MULTIPLIER`` (finite; no NaN/inf/warnings). A deviatoric return cannot change the given pressure, so there the
-elastoplastic ``φ = b1 p − b2 > 0``: ``StressUpdate.yield_function`` is ≤ 0 up to round-off everywhere else
-(deviation from the brief, which said ≤ 0 everywhere).
+elastoplastic ``φ = b1 p − b2 > 0``, and ``StressUpdate.yield_function`` is ≤ 0 up to round-off only away from the
+apex (``tests/test_material.py``: ``test_simple_shear_under_confinement`` asserts φ ≤ 1e-9 σ_c on a sheared path,
+``test_apex_returns_zero_deviator_cleanly`` the apex values).
 
 Pressure in the material-point driver (``update_stress``): hypoelastic with explicit bulk modulus,
 ``p_{n+1} = p_n + κ(p_n) tr Δε``, ``κ(p) = a1 + a2 p_c`` — the same law as the mass equation of the u-p forms.
@@ -64,9 +67,9 @@ in D). In a weak form use ``δε : ds = Σ_i W_i δε_i ds_i``; ``diag(W)·D`` i
 ``(n, 4)`` (R depends on p). Both are taken at a fixed transported stress σ̂: the geometric (transport) part of the
 linearisation belongs to the forms.
 
-Deviations from the brief, besides those above: ``update_stress`` (one vectorised step, used by the driver) and the
-methods ``DruckerPrager.yield_function`` / ``viscous_weight`` are added; ``consistent_tangent`` has the signature
-``(model, trial_deviator, pressure, dt) -> (ds_dstrain, ds_dpressure)``.
+Entry points besides the return map: ``update_stress`` (one vectorised step, the material-point driver), the
+methods ``DruckerPrager.yield_function`` / ``viscous_weight``, and ``consistent_tangent(model, trial_deviator,
+pressure, dt) -> (ds_dstrain, ds_dpressure)``.
 """
 
 from __future__ import annotations

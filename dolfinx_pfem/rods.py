@@ -4,8 +4,9 @@ collisions with a wall tool (the drum) and each other, solved together with the 
 Why monolithic. A rod is a `tools.Disk` in Nitsche contact with the material (the rod as a moving tool). Moving
 it with the force of the previous step (staggered) is unstable: within one step the elastic material around a
 rod responds with far more mass than the rod's (the pressure wave crosses the charge in ~2 ms), so the rod's
-explicit update over-corrects and grows (measured before: unstable at Δt = 1 ms in the mill). Here the rod's
-increment q = (ΔX, ΔY, Δθ) over the step is an unknown of the step:
+explicit update over-corrects and grows (unstable at Δt = 1 ms in the mill). Here the rod's increment
+q = (ΔX, ΔY, Δθ) over the step is an unknown of the step, and tests/test_rods.py::
+test_a_buried_rod_rests_on_the_material_at_a_millisecond_step guards that a rod comes to rest at that Δt:
 
 - The Impl-Ex step is linear, and q enters it only through two nodal fields of the contact (on the nodes whose
   closest tool is the rod): the gap, by −n·ΔX, and the tool's surface displacement, by ΔX + Δθ e_z × (x_s − c).

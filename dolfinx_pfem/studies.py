@@ -71,10 +71,11 @@ class Study:
     settings: Callable[[float], list] | None = None   # the overrides of one value (default: key = value)
 
 
-#: b1 of silo-hydrostatic: the paper's b1 ≈ 0, here exactly 0 (with b2 = 0 the fill is a liquid, K = 1). It runs
-#: since the node on the axis is held by the gate (axisymmetric contact weight, `contact.ContactState`) and the
-#: wall-floor corner node by both tools (`tools.ToolSet` corners); before, that node sank into the floor and an
-#: element inverted for any b1 ≤ 0.1 (so the study used b1 = 0.5, an elastic fill with K = ν/(1 − ν)).
+#: b1 of silo-hydrostatic: the paper's b1 ≈ 0, here exactly 0 (with b2 = 0 the fill is a liquid, K = 1). A fill
+#: with b1 ≤ 0.1 stays at rest only while the node on the axis is held by the gate (axisymmetric contact weight,
+#: `contact.ContactState`) and the wall-floor corner node by both tools (`tools.ToolSet` corners); otherwise that
+#: node sinks into the floor and an element inverts. tests/test_silo_scene.py::
+#: test_frictionless_fill_on_a_smooth_wall_is_hydrostatic guards it.
 HYDROSTATIC_B1 = 0.0
 
 

@@ -45,8 +45,9 @@ term). Tension positive: σ_NN < 0 presses the material on the tool.
 
 The boundary integrals use the nodal (trapezoidal, 2-point Gauss–Lobatto) rule, `nodal_ds`: the gap,
 the contact status and the stick/slip state are then exactly the nodal ones at every quadrature point.
-(With Gauss points a facet joining a node in contact to an open node saw the open node's large gap
-interpolated under a partial contact factor: a spurious pull of γ·g that sank a block 9 mm in one step.)
+(With Gauss points a facet joining a node in contact to an open node would see the open node's large gap
+interpolated under a partial contact factor: a spurious pull of γ·g that sinks a block 9 mm in one step;
+tests/test_contact.py::test_block_resting_on_a_floor_carries_its_weight bounds the penetration at 1 % of h.)
 The rule alone gives a node in contact half of *every* adjacent exterior facet, so the last node of a contact
 zone also carried the traction over half of the free facet next to it (the free side of a block's corner, the
 jet's free surface below an outlet lip): twice its contact length. The traction is therefore scaled per node by

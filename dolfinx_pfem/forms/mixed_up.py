@@ -28,7 +28,8 @@ schemes give the deviator s of the momentum balance:
 The deviatoric work is integrated at the cell centroid, where the material update evaluates it:
 the stored cellwise stress is then exactly the one that satisfied the step's equilibrium. (With
 full quadrature the axisymmetric hoop strain u_r/r varies inside a cell, equilibrium and history
-drift apart, and an elastic column's lateral stress came out wrong by tens of per cent.)
+drift apart, and an elastic column's lateral stress is wrong by tens of per cent;
+tests/test_solver.py::test_elastic_column_lateral_ratio[axisymmetric] holds it to 0.5 %.)
 """
 
 from __future__ import annotations

@@ -6,7 +6,8 @@ degree-1 (centroid) rule integrates Π0p·Π0q, so S = (1/G)(∫pq dx₂ − ∫
 
 In axisymmetry the weight must be cellwise constant (the centroid radius as a DG0 field): with the
 pointwise r the two rules no longer differ by a positive semi-definite term, and a hydrostatic
-column's pressure came out wrong by a factor of ~100 (DESIGN.md §4).
+column's pressure is wrong by a factor of ~100. tests/test_solver.py::test_hydrostatic_column[axisymmetric]
+guards it (pressure error < 1e-3 of ρgH), test_ppp_is_the_exact_projection_residual the cellwise-weighted form.
 
 Argument and scale, chosen by measurement (benchmarks/ppp_checkerboard.py, results/ppp_checkerboard.json):
 the term acts on the increment p − p_n with the elastic 1/G, although Dohrmann–Bochev's scale for a flowing

@@ -267,7 +267,7 @@ def rectangle(width: float, height: float, size: float, *, fine_size: float | No
 #: default grading of :func:`silo_fill`, in multiples of the outlet radius: the size is
 #: ``fine_size`` within ``SILO_FINE_DISTANCE * outlet_radius`` of the outlet and grows linearly to
 #: ``size`` over a further ``SILO_TRANSITION * outlet_radius``.  Chosen so the paper's silo
-#: (R 2.1, H 6.4, r_o 0.24, size 0.1, fine 0.025; ~6,250 nodes in DESIGN §6) gives 6,292 nodes:
+#: (R 2.1, H 6.4, r_o 0.24, size 0.1, fine 0.025; a target of ~6,250 nodes) gives 6,292 nodes:
 #: a fully fine zone of radius 1.44 around the outlet, coarse from 2.52 on.  (The bulk alone at
 #: size 0.1 is only ~1,630 nodes, so a ~10 × fine_size grading gives ~2,500 nodes.)
 SILO_FINE_DISTANCE = 6.0

@@ -1,4 +1,4 @@
-"""Data transfer of the PFEM remesh step (DESIGN §6 step 5), numpy/scipy only (no DOLFINx).
+"""Data transfer of the PFEM remesh (step 3 of `PfemDomain.remesh`), numpy/scipy only (no DOLFINx).
 
 Between an *old* :class:`~.particles.ParticleMesh` (the material's triangles moved with the
 nodes) and the *new* one produced by the remesh pass:

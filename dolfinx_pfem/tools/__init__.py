@@ -25,13 +25,14 @@ Conventions (every tool, every method)
 * Forces passed to :meth:`Tool.resultant` / :meth:`ToolSet.resultants` are the forces the MATERIAL EXERTS ON THE
   TOOL; torques are about the tool's :meth:`Tool.reference_point`, counter-clockwise positive.
 
-Contact (DESIGN §5)
--------------------
-The linearised gap of a boundary node is ``g = d(x_n, t_{n+1}) + ∇d(x_n, t_{n+1})·Δu``
-(:meth:`Tool.linearised_gap`): evaluate ``d``, ``n`` and ``v`` at the node positions of the step's start with
-the tool at the END of the step, interpolate them into nodal (P1) functions on the boundary, and build the Nitsche
-terms from them. The tool's displacement over the step at a node is :meth:`Tool.rigid_increment` (exact for the
-rigid motion; ``≈ v Δt``); the tangential slip is the material increment minus that one.
+Contact
+-------
+The frictional Nitsche contact (`dolfinx_pfem.contact`, `dolfinx_pfem.forms.contact`) measures a boundary node
+by its linearised gap ``g = d(x_n, t_{n+1}) + ∇d(x_n, t_{n+1})·Δu`` (:meth:`Tool.linearised_gap`): ``d``, ``n``
+and ``v`` are evaluated at the node positions of the step's start with the tool at the END of the step,
+interpolated into nodal (P1) functions on the boundary, and the Nitsche terms are built from them. The tool's
+displacement over the step at a node is :meth:`Tool.rigid_increment` (exact for the rigid motion; ``≈ v Δt``);
+the tangential slip is the material increment minus that one.
 
 Modules
 -------

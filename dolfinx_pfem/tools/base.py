@@ -120,7 +120,8 @@ class Tool:
         return self.centre_velocity(t)[None, :] + _cross(self.angular_velocity(t), x - self.centre(t))
 
     def linearised_gap(self, points, displacement_increment, t: float = 0.0) -> np.ndarray:
-        """``g = d(x, t) + ∇d(x, t)·Δu`` (DESIGN §5) for points at ``x`` moving by ``Δu`` ``(N, 2)``."""
+        """The contact's linearised gap ``g = d(x, t) + ∇d(x, t)·Δu`` ``(N,)`` of points at ``x`` moving by ``Δu``
+        ``(N, 2)``."""
         x = _points(points)
         d, n, _ = self._geometry(x, t)
         return d + np.einsum("ij,ij->i", n, _points(displacement_increment))
