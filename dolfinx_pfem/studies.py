@@ -345,23 +345,7 @@ def run_study(name: str, base: str | None = None, outdir: Path | None = None, ov
     for _, _, case in runs:
         scenes.validate(case)
 
-    created, error, done = False, None, {}
-    if comm.rank == 0:
-        created = not outdir.exists()
-        try:
-            for label, _, case in runs:
-                rundir = outdir / label
-                text = case_to_toml(case)
-                if reuse and (rundir / "summary.json").is_file() and (rundir / "case.toml").is_file() \
-                        and (rundir / "case.toml").read_text(encoding="utf-8") == text:
-                    done[label] = json.loads((rundir / "summary.json").read_text(encoding="utf-8"))
-                    continue
-                rundir.mkdir(parents=True, exist_ok=True)
-                (rundir / "case.toml").write_text(text, encoding="utf-8")
-        except OSError as exc:
-            if created:
-                shutil.rmtree(outdir, ignore_errors=True)
-            error = f"--out {str(outdir)!r}: cannot write ({exc.strerror or exc})"
+    created, error, done = _prepare_run_directories(runs, outdir, reuse) if comm.rank == 0 else (False, None, {})
     error, done = comm.bcast((error, done), root=0)
     if error is not None:
         raise ConfigError(error)
@@ -401,6 +385,39 @@ def run_study(name: str, base: str | None = None, outdir: Path | None = None, ov
                       + f" ({status})", flush=True)
             write_table(outdir / f"{study.name}.csv", rows)   # after every run: a long study keeps its rows
 
+    figures = _write_record_and_figures(comm, study, base, overrides, rows, results, outdir)
+    result = {"outdir": outdir, "table": outdir / f"{study.name}.csv", "figures": figures, "rows": rows,
+              "failed": comm.bcast(failed, root=0)}
+    if result["failed"]:
+        raise SimulationError(f"study {study.name}: {len(result['failed'])} of {len(runs)} runs failed "
+                              f"(the table {result['table']} has their status): " + "; ".join(result["failed"]))
+    return result
+
+
+def _prepare_run_directories(runs, outdir: Path, reuse: bool):
+    """Rank 0: each run's directory with its resolved case.toml; returns (whether `outdir` was created here,
+    a ConfigError message or None, {label: summary} of the runs `reuse` reads instead of running)."""
+    created, error, done = not outdir.exists(), None, {}
+    try:
+        for label, _, case in runs:
+            rundir = outdir / label
+            text = case_to_toml(case)
+            if reuse and (rundir / "summary.json").is_file() and (rundir / "case.toml").is_file() \
+                    and (rundir / "case.toml").read_text(encoding="utf-8") == text:
+                done[label] = json.loads((rundir / "summary.json").read_text(encoding="utf-8"))
+                continue
+            rundir.mkdir(parents=True, exist_ok=True)
+            (rundir / "case.toml").write_text(text, encoding="utf-8")
+    except OSError as exc:
+        if created:
+            shutil.rmtree(outdir, ignore_errors=True)
+        error = f"--out {str(outdir)!r}: cannot write ({exc.strerror or exc})"
+    return created, error, done
+
+
+def _write_record_and_figures(comm, study: Study, base, overrides, rows, results, outdir: Path) -> list[str]:
+    """Collective: rank 0 writes `<name>.json` and the figures; every rank gets the figure names, or the error
+    the figures raised on rank 0 (re-raised there, a RuntimeError elsewhere)."""
     figures, error = [], None
     if comm.rank == 0:
         (outdir / f"{study.name}.json").write_text(json.dumps(
@@ -418,12 +435,7 @@ def run_study(name: str, base: str | None = None, outdir: Path | None = None, ov
         raise error
     if failure is not None:
         raise RuntimeError(f"study {study.name}: the figures failed on rank 0: {failure}")
-    result = {"outdir": outdir, "table": outdir / f"{study.name}.csv", "figures": figures, "rows": rows,
-              "failed": comm.bcast(failed, root=0)}
-    if result["failed"]:
-        raise SimulationError(f"study {study.name}: {len(result['failed'])} of {len(runs)} runs failed "
-                              f"(the table {result['table']} has their status): " + "; ".join(result["failed"]))
-    return result
+    return figures
 
 
 def _json_value(value):
