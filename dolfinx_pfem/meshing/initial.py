@@ -135,99 +135,119 @@ def polygon(vertices: Sequence[Sequence[float]], markers: Sequence[int], size: f
     try:
         _set_options(gmsh)
         gmsh.model.add(name)
-        geo = gmsh.model.geo
-        ptags = [geo.addPoint(x, y, 0.0, size) for x, y in v]
-        n = len(ptags)
-        ctags = [geo.addLine(ptags[i], ptags[(i + 1) % n]) for i in range(n)]
-        loop = geo.addCurveLoop(ctags)
-        hole_loops, hole_sides = [], []          # hole sides: (curve tag, start, end) for the snapping below
-        for hv in hole_vertices:
-            htags = [geo.addPoint(x, y, 0.0, size) for x, y in hv]
-            k = len(htags)
-            curves = [geo.addLine(htags[i], htags[(i + 1) % k]) for i in range(k)]
-            hole_loops.append(geo.addCurveLoop(curves))
-            hole_sides += [(curves[i], hv[i], hv[(i + 1) % k], htags[i]) for i in range(k)]
-        surf = geo.addPlaneSurface([loop, *hole_loops])
-
-        # features for the Distance field: reuse polygon vertices/sides that coincide
-        def point_tag(x, y):
-            hit = np.nonzero((v[:, 0] == x) & (v[:, 1] == y))[0]
-            return ptags[int(hit[0])] if hit.size else geo.addPoint(x, y, 0.0, size)
-
-        fpts = [point_tag(x, y) for x, y in pts_f]
-        fcurves = []
-        for (a, b) in segs_f:
-            ta, tb = point_tag(*a), point_tag(*b)
-            same = [ctags[i] for i in range(n)
-                    if {ptags[i], ptags[(i + 1) % n]} == {ta, tb}]
-            fcurves.append(same[0] if same else geo.addLine(ta, tb))
-        geo.synchronize()
-        curve_marker = [(ctags[i], int(mk[i])) for i in range(n)] + [(c, int(hole_marker)) for c, *_ in hole_sides]
-        for m in sorted({marker for _, marker in curve_marker}):
-            gmsh.model.addPhysicalGroup(1, [c for c, marker in curve_marker if marker == m], m)
-        gmsh.model.addPhysicalGroup(2, [surf], 1)
-
-        field = gmsh.model.mesh.field
-        if fine_size is not None and (fpts or fcurves):
-            dist = field.add("Distance")
-            if fpts:
-                field.setNumbers(dist, "PointsList", fpts)
-            if fcurves:
-                field.setNumbers(dist, "CurvesList", fcurves)
-                field.setNumber(dist, "NumPointsPerCurve", 200)
-            thr = field.add("Threshold")
-            field.setNumber(thr, "InField", dist)
-            field.setNumber(thr, "SizeMin", float(fine_size))
-            field.setNumber(thr, "SizeMax", float(size))
-            field.setNumber(thr, "DistMin", float(fine_distance))
-            field.setNumber(thr, "DistMax", float(fine_distance + transition))
-            bg = thr
-        else:
-            bg = field.add("MathEval")
-            field.setString(bg, "F", repr(float(size)))
-        field.setAsBackgroundMesh(bg)
-
+        surf, sides, fpts, fcurves = _add_geometry(gmsh, v, mk, hole_vertices, hole_marker, size, pts_f, segs_f)
+        _set_size_field(gmsh.model.mesh.field, size, fine_size, fine_distance, transition, fpts, fcurves)
         gmsh.model.mesh.generate(2)
-
-        tags, coords, _ = gmsh.model.mesh.getNodes()
-        tags = np.asarray(tags, dtype=np.int64)
-        xy = np.asarray(coords, dtype=np.float64).reshape(-1, 3)[:, :2].copy()
-        lookup = np.full(tags.max() + 1, -1, dtype=np.int64)
-        lookup[tags] = np.arange(tags.size)
-
-        # snap nodes that lie on a side exactly onto it (gmsh's parametric nodes may be off by ulps)
-        sides = [(ctags[i], v[i], v[(i + 1) % n], ptags[i], int(mk[i])) for i in range(n)]
-        sides += [(c, a, b, t, int(hole_marker)) for c, a, b, t in hole_sides]
-        for curve, p0, p1, _, _ in sides:
-            ntags, _, _ = gmsh.model.mesh.getNodes(1, curve, includeBoundary=True)
-            rows = lookup[np.asarray(ntags, dtype=np.int64)]
-            d = p1 - p0
-            t = np.clip(((xy[rows] - p0) @ d) / (d @ d), 0.0, 1.0)
-            xy[rows] = p0 + t[:, None] * d
-            xy[rows[t == 0.0]] = p0
-            xy[rows[t == 1.0]] = p1
-        for _, p0, _, vertex, _ in sides:        # vertices exactly
-            ntags, _, _ = gmsh.model.mesh.getNodes(0, vertex)
-            xy[lookup[np.asarray(ntags, dtype=np.int64)]] = p0
-
-        etypes, _, enodes = gmsh.model.mesh.getElements(2, surf)
-        if list(etypes) != [2]:
-            raise RuntimeError(f"gmsh produced element types {list(etypes)}, expected only 3-node triangles")
-        tri = lookup[np.asarray(enodes[0], dtype=np.int64)].reshape(-1, 3)
-
-        side_of = {}
-        for curve, _, _, _, marker in sides:
-            et, _, en = gmsh.model.mesh.getElements(1, curve)
-            for typ, nodes in zip(et, en):
-                if typ != 1:
-                    raise RuntimeError(f"unexpected 1-D element type {typ}")
-                e = np.sort(lookup[np.asarray(nodes, dtype=np.int64)].reshape(-1, 2), axis=1)
-                for a, b in e:
-                    side_of[(int(a), int(b))] = marker
+        xy, tri, side_of = _read_mesh(gmsh, surf, sides)
     finally:
         gmsh.finalize()
+    return _particle_mesh(xy, tri, side_of)
 
-    # keep the nodes the triangles use, in gmsh order
+
+def _add_geometry(gmsh, v, mk, hole_vertices, hole_marker, size, pts_f, segs_f):
+    """The polygon, its holes and the size features in gmsh's geo kernel, with a physical group per side marker
+    and one for the surface; returns (surface tag, sides as (curve, start, end, start point tag, marker), feature
+    point tags, feature curve tags)."""
+    geo = gmsh.model.geo
+    ptags = [geo.addPoint(x, y, 0.0, size) for x, y in v]
+    n = len(ptags)
+    ctags = [geo.addLine(ptags[i], ptags[(i + 1) % n]) for i in range(n)]
+    loop = geo.addCurveLoop(ctags)
+    hole_loops, hole_sides = [], []          # hole sides: (curve tag, start, end) for the snapping in _read_mesh
+    for hv in hole_vertices:
+        htags = [geo.addPoint(x, y, 0.0, size) for x, y in hv]
+        k = len(htags)
+        curves = [geo.addLine(htags[i], htags[(i + 1) % k]) for i in range(k)]
+        hole_loops.append(geo.addCurveLoop(curves))
+        hole_sides += [(curves[i], hv[i], hv[(i + 1) % k], htags[i]) for i in range(k)]
+    surf = geo.addPlaneSurface([loop, *hole_loops])
+
+    # features for the Distance field: reuse polygon vertices/sides that coincide
+    def point_tag(x, y):
+        hit = np.nonzero((v[:, 0] == x) & (v[:, 1] == y))[0]
+        return ptags[int(hit[0])] if hit.size else geo.addPoint(x, y, 0.0, size)
+
+    fpts = [point_tag(x, y) for x, y in pts_f]
+    fcurves = []
+    for (a, b) in segs_f:
+        ta, tb = point_tag(*a), point_tag(*b)
+        same = [ctags[i] for i in range(n)
+                if {ptags[i], ptags[(i + 1) % n]} == {ta, tb}]
+        fcurves.append(same[0] if same else geo.addLine(ta, tb))
+    geo.synchronize()
+    curve_marker = [(ctags[i], int(mk[i])) for i in range(n)] + [(c, int(hole_marker)) for c, *_ in hole_sides]
+    for m in sorted({marker for _, marker in curve_marker}):
+        gmsh.model.addPhysicalGroup(1, [c for c, marker in curve_marker if marker == m], m)
+    gmsh.model.addPhysicalGroup(2, [surf], 1)
+    sides = [(ctags[i], v[i], v[(i + 1) % n], ptags[i], int(mk[i])) for i in range(n)]
+    sides += [(c, a, b, t, int(hole_marker)) for c, a, b, t in hole_sides]
+    return surf, sides, fpts, fcurves
+
+
+def _set_size_field(field, size, fine_size, fine_distance, transition, fpts, fcurves) -> None:
+    """gmsh's background size: ``fine_size`` within ``fine_distance`` of the features, growing linearly to
+    ``size`` over ``transition``; ``size`` everywhere without a fine size or features."""
+    if fine_size is not None and (fpts or fcurves):
+        dist = field.add("Distance")
+        if fpts:
+            field.setNumbers(dist, "PointsList", fpts)
+        if fcurves:
+            field.setNumbers(dist, "CurvesList", fcurves)
+            field.setNumber(dist, "NumPointsPerCurve", 200)
+        thr = field.add("Threshold")
+        field.setNumber(thr, "InField", dist)
+        field.setNumber(thr, "SizeMin", float(fine_size))
+        field.setNumber(thr, "SizeMax", float(size))
+        field.setNumber(thr, "DistMin", float(fine_distance))
+        field.setNumber(thr, "DistMax", float(fine_distance + transition))
+        bg = thr
+    else:
+        bg = field.add("MathEval")
+        field.setString(bg, "F", repr(float(size)))
+    field.setAsBackgroundMesh(bg)
+
+
+def _read_mesh(gmsh, surf, sides):
+    """The generated mesh: node coordinates (N, 2) with the side nodes snapped exactly onto their sides, the
+    triangles (rows into them) and {sorted node pair: marker} of the side edges."""
+    tags, coords, _ = gmsh.model.mesh.getNodes()
+    tags = np.asarray(tags, dtype=np.int64)
+    xy = np.asarray(coords, dtype=np.float64).reshape(-1, 3)[:, :2].copy()
+    lookup = np.full(tags.max() + 1, -1, dtype=np.int64)
+    lookup[tags] = np.arange(tags.size)
+
+    # snap nodes that lie on a side exactly onto it (gmsh's parametric nodes may be off by ulps)
+    for curve, p0, p1, _, _ in sides:
+        ntags, _, _ = gmsh.model.mesh.getNodes(1, curve, includeBoundary=True)
+        rows = lookup[np.asarray(ntags, dtype=np.int64)]
+        d = p1 - p0
+        t = np.clip(((xy[rows] - p0) @ d) / (d @ d), 0.0, 1.0)
+        xy[rows] = p0 + t[:, None] * d
+        xy[rows[t == 0.0]] = p0
+        xy[rows[t == 1.0]] = p1
+    for _, p0, _, vertex, _ in sides:        # vertices exactly
+        ntags, _, _ = gmsh.model.mesh.getNodes(0, vertex)
+        xy[lookup[np.asarray(ntags, dtype=np.int64)]] = p0
+
+    etypes, _, enodes = gmsh.model.mesh.getElements(2, surf)
+    if list(etypes) != [2]:
+        raise RuntimeError(f"gmsh produced element types {list(etypes)}, expected only 3-node triangles")
+    tri = lookup[np.asarray(enodes[0], dtype=np.int64)].reshape(-1, 3)
+
+    side_of = {}
+    for curve, _, _, _, marker in sides:
+        et, _, en = gmsh.model.mesh.getElements(1, curve)
+        for typ, nodes in zip(et, en):
+            if typ != 1:
+                raise RuntimeError(f"unexpected 1-D element type {typ}")
+            e = np.sort(lookup[np.asarray(nodes, dtype=np.int64)].reshape(-1, 2), axis=1)
+            for a, b in e:
+                side_of[(int(a), int(b))] = marker
+    return xy, tri, side_of
+
+
+def _particle_mesh(xy, tri, side_of) -> ParticleMesh:
+    """The nodes the triangles use, in gmsh order, counter-clockwise triangles and the marked boundary edges."""
     used = np.unique(tri)
     renum = np.full(xy.shape[0], -1, dtype=np.int64)
     renum[used] = np.arange(used.size)
