@@ -46,6 +46,16 @@ def study_figures(study: Study, outdir: Path, results) -> list[str]:
     return [_wall_profiles_figure(study, outdir, done)]
 
 
+def _save(fig, outdir: Path, name: str) -> str:
+    """Lay the figure out, write it to `outdir/name` (130 dpi) and close it; returns `name`."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(outdir / name, dpi=130)
+    plt.close(fig)
+    return name
+
+
 def _outline(ax, case):
     radius, outlet = 0.5 * case.silo.diameter, 0.5 * case.silo.outlet_diameter
     top = 1.1 * case.silo.fill_height
@@ -77,11 +87,7 @@ def _markers_figure(study, outdir, done) -> str:
         ax.set_xlabel("r [m]" if case.model == "axisymmetric" else "x [m]")
     axes[0][0].set_ylabel("height [m]")
     fig.suptitle(f"{study.name}: marker layers at the end of each run (dotted: initial levels)", fontsize=10)
-    fig.tight_layout()
-    name = f"{study.name}_markers.png"
-    fig.savefig(outdir / name, dpi=130)
-    plt.close(fig)
-    return name
+    return _save(fig, outdir, f"{study.name}_markers.png")
 
 
 def _level_heights(case, summary) -> list[float]:
@@ -118,11 +124,7 @@ def _stagnant_figure(study, outdir, done) -> str:
     right.grid(alpha=0.3)
     fig.suptitle(f"{study.name}: stagnant fraction at the end of the run (0 = all moved, 1 = none moved)",
                  fontsize=10)
-    fig.tight_layout()
-    name = f"{study.name}_stagnant.png"
-    fig.savefig(outdir / name, dpi=130)
-    plt.close(fig)
-    return name
+    return _save(fig, outdir, f"{study.name}_stagnant.png")
 
 
 def _x_value(study, value):
@@ -168,11 +170,7 @@ def _flow_rate_figure(study, outdir, done) -> str:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(f"{study.name}: discharge flow rate", fontsize=10)
-    fig.tight_layout()
-    name = f"{study.name}_flow_rate.png"
-    fig.savefig(outdir / name, dpi=130)
-    plt.close(fig)
-    return name
+    return _save(fig, outdir, f"{study.name}_flow_rate.png")
 
 
 def _wall_profiles_figure(study, outdir, done) -> str:
@@ -222,8 +220,4 @@ def _wall_profiles_figure(study, outdir, done) -> str:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    name = f"{study.name}_wall_pressure.png"
-    fig.savefig(outdir / name, dpi=130)
-    plt.close(fig)
-    return name
+    return _save(fig, outdir, f"{study.name}_wall_pressure.png")
