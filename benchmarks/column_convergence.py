@@ -55,11 +55,16 @@ def run_one(law: str, aspect: float, size: float, amplitude: float, workdir: Pat
         for item in overrides:
             argv += ["--set", item]
         env = dict(os.environ, PYTHONPATH=str(REPO))
+        (outdir / "summary.json").unlink(missing_ok=True)
         with open(outdir / "run.log", "w") as log:
-            subprocess.run(argv, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=REPO, check=True)
+            subprocess.run(argv, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=REPO)
+    row = {"law": law, "aspect_ratio": aspect, "size_m": size,
+           "nonlocal_amplitude": amplitude if law == "mu_i" else None}
+    if not (outdir / "summary.json").exists():       # the run stopped on an error: keep its last line
+        lines = [line for line in (outdir / "run.log").read_text().replace("\r", "\n").splitlines() if line.strip()]
+        return {**row, "failed": lines[-1] if lines else "no output"}
     summary = json.loads((outdir / "summary.json").read_text())
-    return {"law": law, "aspect_ratio": aspect, "size_m": size, "nonlocal_amplitude": amplitude if law == "mu_i" else None,
-            "runout_normalised": summary["runout_normalised"], "final_height_over_initial":
+    return {**row, "runout_normalised": summary["runout_normalised"], "final_height_over_initial":
             summary["final_height_over_initial"], "at_rest": summary["at_rest"], "nodes": summary["nodes"],
             "steps": summary["steps"], "wall_time_s": summary["wall_time_s"]}
 
@@ -69,7 +74,7 @@ def tables(runs: list[dict]) -> list[dict]:
     out = []
     for law in LAWS:
         for aspect in ASPECTS:
-            rows = [r for r in runs if r["law"] == law and r["aspect_ratio"] == aspect]
+            rows = [r for r in runs if r["law"] == law and r["aspect_ratio"] == aspect and "failed" not in r]
             if len(rows) < 2:
                 continue
             table = refinement_table([r["size_m"] for r in rows], [r["runout_normalised"] for r in rows])
@@ -91,7 +96,7 @@ def chart(runs: list[dict], path: Path) -> None:
     fig, axes = plt.subplots(1, len(ASPECTS), figsize=(4.2 * len(ASPECTS), 3.8), sharey=False)
     for ax, aspect in zip(axes, ASPECTS):
         for law, style in (("drucker_prager", "k-o"), ("mu_i", "C0-s")):
-            rows = sorted((r for r in runs if r["law"] == law and r["aspect_ratio"] == aspect),
+            rows = sorted((r for r in runs if r["law"] == law and r["aspect_ratio"] == aspect and "failed" not in r),
                           key=lambda r: r["size_m"])
             if rows:
                 ax.plot([1e3 * r["size_m"] for r in rows], [r["runout_normalised"] for r in rows], style,
@@ -130,8 +135,9 @@ def main(argv=None) -> int:
             for size in args.sizes:
                 row = run_one(law, aspect, size, args.nonlocal_amplitude, args.workdir, args.reuse)
                 runs.append(row)
-                print(f"{law:14s} a {aspect:g} h {1e3 * size:g} mm: runout {row['runout_normalised']:.3f} "
-                      f"({row['nodes']} nodes, {row['wall_time_s']:.0f} s)", flush=True)
+                outcome = (f"failed: {row['failed']}" if "failed" in row else f"runout {row['runout_normalised']:.3f} "
+                           f"({row['nodes']} nodes, {row['wall_time_s']:.0f} s, at rest: {row['at_rest']})")
+                print(f"{law:14s} a {aspect:g} h {1e3 * size:g} mm: {outcome}", flush=True)
     results = {"runs": runs, "refinement": tables(runs)}
     for table in results["refinement"]:
         changes = ", ".join(f"{100 * c['change_rel']:+.1f} %" for c in table["successive"])

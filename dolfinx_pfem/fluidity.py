@@ -54,7 +54,10 @@ class FluidityField:
         offset = self.centroids("+") - self.centroids("-")
         transmissibility = fem.Constant(msh, PETSc.ScalarType(cooperativity_length**2)) / ufl.sqrt(
             ufl.inner(offset, offset))
-        self.flux = fem.form(kinematics.volume_weight() * transmissibility * ufl.jump(g) * ufl.jump(phi) * ufl.dS)
+        # The zero mass term puts every cell's diagonal in the sparsity, also a cell with no neighbour.
+        no_mass = fem.Constant(msh, PETSc.ScalarType(0.0))
+        w = kinematics.volume_weight()
+        self.flux = fem.form(w * transmissibility * ufl.jump(g) * ufl.jump(phi) * ufl.dS + w * no_mass * g * phi * ufl.dx)
         self.A = fem_petsc.create_matrix(self.flux)
         self.b = self.fluidity.vector.duplicate()
         self.flux_diagonal = self.A.createVecLeft()

@@ -185,7 +185,10 @@ class MuI(Hypoelastic):
         loaded = relaxation > 0.0
         capped = np.maximum(relaxation * np.maximum(np.asarray(fluidity, dtype=float), 0.0),
                             ratio / self.mu_dynamic - 1.0)
-        multiplier = np.where(loaded, capped, MAX_MULTIPLIER)
+        # Without compression a trial deviator is removed whole, as by the local return; none leaves the cell
+        # elastic (a stress-free state keeps its full stiffness in the next Impl-Ex solve).
+        unloaded = np.where(norm(s_tr) > 0.0, MAX_MULTIPLIER, 0.0)
+        multiplier = np.where(loaded, capped, unloaded)
         alpha = 1.0 / (1.0 + multiplier)
         s = alpha[..., None] * s_tr
         return StressUpdate(deviatoric_stress=s, elastoplastic_deviator=s, multiplier=multiplier,

@@ -80,6 +80,24 @@ def test_local_fluidity_is_the_stable_root_and_returns_the_local_stress():
     assert np.allclose(nonlocal_update.deviatoric_stress, local.deviatoric_stress, rtol=1e-9, atol=1e-9 * 1e5)
 
 
+@pytest.mark.serial
+def test_fluidity_return_at_the_local_fluidity_is_the_local_return_everywhere():
+    """At the local fluidity, the nonlocal return gives the local return's deviator and multiplier (which the
+    next Impl-Ex solve extrapolates) also in tension, at zero pressure and for a zero trial deviator (a
+    stress-free column at its release: multiplier 0, full elastic stiffness), to 1e-9."""
+    law = MuI(**NONLOCAL)
+    s_tr, pressure, dt = random_states(law, 400)
+    pressure[:100] = np.repeat([0.0, 1e3], 50)                  # no compression: zero and tension
+    s_tr[50:75] = 0.0                                           # tension with no deviator
+    s_tr[:25] = 0.0                                             # the released, stress-free state
+    g = law.local_fluidity(s_tr, pressure, dt)
+    local = law.return_map(s_tr, pressure, dt)
+    nonlocal_update = law.fluidity_return(s_tr, pressure, dt, g)
+    assert np.allclose(nonlocal_update.deviatoric_stress, local.deviatoric_stress, rtol=1e-9, atol=1e-9 * 1e5)
+    assert np.allclose(nonlocal_update.multiplier, local.multiplier, rtol=1e-9, atol=1e-12)
+    assert np.all(local.multiplier[:25] == 0.0) and np.all(local.multiplier[75:100] > 1e9)
+
+
 @pytest.mark.parametrize("model", ["plane_strain", "axisymmetric"])
 def test_fluidity_field_tends_to_the_local_law_as_its_length_vanishes(model):
     """ℓ = 1e-9 m on a 1 m square of 128 cells with random cell states, flowing and static side by side: the
