@@ -7,8 +7,8 @@ each 1.4× finer than the last), for each law: Drucker–Prager (`column`) and �
 (by t = 2 s at the latest; a run still moving then is flagged `at_rest: false`).
 Per run: the normalised runout ΔL/L0, the final height over H, nodes, steps and wall time; per (law, a): the
 successive changes, the observed order and the Richardson value (`refinement.py`), and the comparison with
-Lube et al. (JFM 2005: ΔL/L0 = 1.2 a for a < 1.8) and, at a = 2, with the Kratos PFEM μ(I) runout (2.80 at
-h = 5 mm, 2.85 at 2.5 mm).
+Lube et al.'s quasi-2-D collapses (Phys. Rev. E 2005: ΔL/L0 = 1.2 a, compared for a ≤ 1) and, at a = 2, with
+the Kratos PFEM μ(I) runout (2.80 at h = 5 mm, 2.85 at 2.5 mm).
 
     python3 benchmarks/column_convergence.py                      # both laws, ~40 min on 2 cores
     python3 benchmarks/column_convergence.py --reuse               # re-read finished runs, re-chart
@@ -38,7 +38,7 @@ KRATOS_MU_I_AT_2 = {0.005: 2.80, 0.0025: 2.85}
 
 
 def lube_runout(aspect: float) -> float:
-    """ΔL/L0 of Lube et al. (2005) for a < 1.8: 1.2 a."""
+    """ΔL/L0 of Lube et al.'s quasi-2-D columns: 1.2 a."""
     return 1.2 * aspect
 
 
@@ -79,10 +79,12 @@ def tables(runs: list[dict]) -> list[dict]:
                 continue
             table = refinement_table([r["size_m"] for r in rows], [r["runout_normalised"] for r in rows])
             finest = table["values"][-1]
-            table.update(law=law, aspect_ratio=aspect, lube_runout=lube_runout(aspect),
-                         finest_over_lube=finest / lube_runout(aspect))
+            table.update(law=law, aspect_ratio=aspect)
+            if aspect <= 1.0:
+                table.update(lube_runout=lube_runout(aspect), finest_over_lube=finest / lube_runout(aspect))
             if aspect == 2.0:
-                table["kratos_mu_i_runout"] = KRATOS_MU_I_AT_2
+                table.update(kratos_mu_i_runout=KRATOS_MU_I_AT_2,
+                             finest_over_kratos_5mm=finest / KRATOS_MU_I_AT_2[0.005])
             out.append(table)
     return out
 
@@ -101,7 +103,7 @@ def chart(runs: list[dict], path: Path) -> None:
             if rows:
                 ax.plot([1e3 * r["size_m"] for r in rows], [r["runout_normalised"] for r in rows], style,
                         label="Drucker–Prager" if law == "drucker_prager" else "μ(I)")
-        if aspect < 1.8:
+        if aspect <= 1.0:
             band = lube_runout(aspect)
             ax.axhspan(0.85 * band, 1.15 * band, color="C2", alpha=0.2, label="Lube et al. 1.2 a ± 15 %")
         else:
@@ -141,8 +143,10 @@ def main(argv=None) -> int:
     results = {"runs": runs, "refinement": tables(runs)}
     for table in results["refinement"]:
         changes = ", ".join(f"{100 * c['change_rel']:+.1f} %" for c in table["successive"])
-        print(f"{table['law']:14s} a {table['aspect_ratio']:g}: changes {changes}; finest/Lube "
-              f"{table['finest_over_lube']:.2f}; order {table.get('observed_order', float('nan')):.2f}")
+        reference = (f"finest/Lube {table['finest_over_lube']:.2f}" if "finest_over_lube" in table else
+                     f"finest/Kratos {table.get('finest_over_kratos_5mm', float('nan')):.2f}")
+        print(f"{table['law']:14s} a {table['aspect_ratio']:g}: changes {changes}; {reference}; "
+              f"order {table.get('observed_order', float('nan')):.2f}")
     if write_record(args.out, [results]):
         chart(runs, args.out.with_suffix(".png"))
         print(f"wrote {args.out} and {args.out.with_suffix('.png')}")
