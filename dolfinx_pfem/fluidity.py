@@ -57,7 +57,8 @@ class FluidityField:
         # The zero mass term puts every cell's diagonal in the sparsity, also a cell with no neighbour.
         no_mass = fem.Constant(msh, PETSc.ScalarType(0.0))
         w = kinematics.volume_weight()
-        self.flux = fem.form(w * transmissibility * ufl.jump(g) * ufl.jump(phi) * ufl.dS + w * no_mass * g * phi * ufl.dx)
+        self.flux = fem.form(w * transmissibility * ufl.jump(g) * ufl.jump(phi) * ufl.dS
+                             + w * no_mass * g * phi * ufl.dx)
         self.A = fem_petsc.create_matrix(self.flux)
         self.b = self.fluidity.vector.duplicate()
         self.flux_diagonal = self.A.createVecLeft()
