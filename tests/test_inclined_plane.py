@@ -108,7 +108,8 @@ def test_steady_layer_follows_bagnolds_profile():
 @pytest.mark.serial
 def test_layer_profile_converges_under_refinement():
     """10 → 20 cells over the depth: the largest nodal error of u (relative to Bagnold's surface speed) falls by
-    more than 2× (measured 0.50 % → 0.17 % → 0.05 % at 40, order 1.6: u has a (h − z)^{3/2} singularity at the surface)."""
+    more than 2× (measured 0.50 % → 0.17 % → 0.05 % at 40, order 1.6: u has a (h − z)^{3/2} singularity at the
+    surface)."""
     law = MuI(**GLASS_BEADS)
     errors = []
     for cells in (10, 20):
