@@ -2,10 +2,11 @@
 
 A checkpoint is one pickle, ``checkpoint.pkl`` in the run directory, replaced atomically each time. It is written
 right after a remesh, when the whole material state is already on rank 0 as particle data (`ParticleState`), so it
-holds that state, the domain's books (`PfemDomain.books`) and the scene's loop (time, steps, the proposed Δt, the
-records so far, the field snapshots written). `dolfinx-pfem resume DIR` builds the mesh from it the way a remesh
-does: on the same number of ranks the continued run takes the same steps as an uninterrupted one, on another number
-it continues as a run on that many ranks would.
+holds that state, the domain's books (`PfemDomain.books`), the time loop's state (`scenes.loop.TimeLoop`: time,
+steps, the proposed Δt, the next output time, the events passed), the scene's records so far and the field
+snapshots written. `dolfinx-pfem resume DIR` builds the mesh from it the way a remesh does: on the same number of
+ranks the continued run takes the same steps as an uninterrupted one, on another number it continues as a run on
+that many ranks would.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from dolfinx_pfem.errors import ConfigError
 
 NAME = "checkpoint.pkl"
 #: Bumped whenever the pickled layout changes: an older checkpoint is refused, not misread.
-FORMAT = 1
+FORMAT = 2
 
 
 def write_checkpoint(comm, outdir: Path, case_text: str, payload: dict) -> None:

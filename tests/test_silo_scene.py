@@ -194,7 +194,7 @@ def test_interrupted_discharge_resumes_to_the_same_results(discharge, shared_tmp
     tables (every digit written) and results (1e-9: the summaries' reductions may differ in the last bit with the
     memory layout), its field index lists one snapshot per output time, and the finished run leaves no checkpoint."""
     from dolfinx_pfem import checkpoint, progress
-    from dolfinx_pfem.scenes import silo
+    from dolfinx_pfem.scenes import loop
 
     reference_case, reference_dir, reference = discharge
     case = load_case("silo-quick", DISCHARGE + ["output.figures=false", "output.checkpoint_minutes=1e-9"])
@@ -212,7 +212,7 @@ def test_interrupted_discharge_resumes_to_the_same_results(discharge, shared_tmp
     if MPI.COMM_WORLD.rank == 0:
         (shared_tmp / "case.toml").write_text(case_to_toml(case))
     with monkeypatch.context() as patch:
-        patch.setattr(silo, "write_checkpoint", once_after)
+        patch.setattr(loop, "write_checkpoint", once_after)
         patch.setattr(progress.Progress, "update", interrupt_late)
         with pytest.raises(KeyboardInterrupt):
             scenes.run(case, shared_tmp)

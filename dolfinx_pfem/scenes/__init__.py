@@ -1,5 +1,6 @@
 """Scene drivers: each module exposes `run(case, outdir) -> summary dict` and may expose `validate(case)` and
-`resume(case, outdir)` (continue an interrupted run from its checkpoint).
+`resume(case, outdir)` (continue an interrupted run from its checkpoint). Every scene steps through
+`scenes.loop.TimeLoop`, giving it a `scenes.loop.Scene` (its outputs, events, per-step measurements, stops).
 
 The CLI and the tests call the same two functions, so a test on a tiny case exercises exactly
 what a user runs (the scikit-fem pattern).

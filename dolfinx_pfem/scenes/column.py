@@ -52,7 +52,6 @@ not tuned.
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -61,12 +60,12 @@ from mpi4py import MPI
 
 from dolfinx_pfem.config import Case
 from dolfinx_pfem.errors import ConfigError, SimulationError
-from dolfinx_pfem.io import FieldWriter, TableWriter, write_summary
+from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
-from dolfinx_pfem.progress import Progress
 from dolfinx_pfem.scenes.common import step_builder
-from dolfinx_pfem.solver import DirichletCondition, TimeControl, advance
+from dolfinx_pfem.scenes.loop import Scene, TimeLoop, clip_to_stop_within_end, time_control
+from dolfinx_pfem.solver import DirichletCondition
 from dolfinx_pfem.tools import Plane, ToolSet
 
 TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "kinetic_energy_j", "max_velocity_m_s", "front_m", "height_m",
@@ -127,42 +126,67 @@ def floor_tools(friction: float) -> ToolSet:
 def run(case: Case, outdir: Path) -> dict:
     """Simulate the collapse and write the run directory; returns the summary."""
     comm = MPI.COMM_WORLD
-    wall_clock = time.perf_counter()
     validate(case)
     outdir = Path(outdir)
     if comm.rank == 0:
         outdir.mkdir(parents=True, exist_ok=True)
     comm.Barrier()
-    col, mcfg = case.column, case.material
-    axisymmetric = case.model == "axisymmetric"
+    loop = TimeLoop(case, outdir, case.time.end, time_control(case), approach=clip_to_stop_within_end)
     notes = not_modelled(case)
     if comm.rank == 0:
         for note in notes:
             print(f"note: {note}")
 
-    tools = floor_tools(col.floor_friction)
+    tools = floor_tools(case.column.floor_friction)
     build_step = step_builder(case, [DirichletCondition(initial.AXIS, 0)], tools)
-
-    particles = initial.column(col.width, col.height, case.mesh.size, comm=comm)
+    particles = initial.column(case.column.width, case.column.height, case.mesh.size, comm=comm)
     settings = RemeshSettings.from_case(case.mesh, target_size=case.mesh.size)
-    domain = PfemDomain(comm, particles, build_step, settings, axisymmetric=axisymmetric)
-    initial_nodes = domain.step.node_count()
+    domain = PfemDomain(comm, particles, build_step, settings, axisymmetric=case.model == "axisymmetric")
+    scene = Collapse(case, domain, loop)
+    failure = None
+    try:
+        stopped_because = loop.run(domain, scene) or f"end time [time] end = {case.time.end:g} s reached"
+    except SimulationError as exc:
+        failure = exc
+        stopped_because = f"failed: {exc}"
 
-    control = TimeControl(dt=case.time.dt, min_dt=case.time.min_dt, max_dt=case.time.max_dt,
-                          adaptive=case.time.adaptive, travel_limit=case.time.travel_limit)
-    end, every = case.time.end, case.output.every
-    window = rest_window(case)
-    fields = FieldWriter(comm, outdir) if case.output.fields else None
-    series = TableWriter(comm, outdir / "timeseries.csv", TIMESERIES_COLUMNS)
-    outline_table = TableWriter(comm, outdir / "outlines.csv", OUTLINE_COLUMNS)
-    history: list[dict] = []
-    outlines = [(0.0, _outline(domain))]          # rank 0: (t, segments (m, 2, 2)); None elsewhere
-    if fields:
-        fields.write(domain.step, 0.0)            # the column as placed
-    state = {"peak": 0.0, "peak_time": 0.0, "below_since": None}
+    summary = collapse_summary(case, domain, scene.history, loop.t, loop.steps, scene.initial_nodes, scene.rest,
+                               stopped_because)
+    summary["not_modelled"] = notes
+    summary["wall_time_s"] = loop.wall_time()
+    summary["ranks"] = comm.size
+    summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
+    summary["figures"] = figures(outdir, case, domain, scene.history, scene.outlines, summary) \
+        if case.output.figures and scene.history else []
+    write_summary(comm, outdir / "summary.json", summary)
+    domain.step.destroy()
+    if failure is not None:
+        raise failure
+    return summary
 
-    def record(t: float, dt: float) -> dict:
-        step = domain.step
+
+class Collapse(Scene):
+    """The column's outputs at every output time: the time series, the outline and the fields; the run stops once
+    the deposit is at rest (`at_rest`) before the end."""
+
+    headline = "(L-L0)/L0"
+
+    def __init__(self, case: Case, domain: PfemDomain, loop: TimeLoop):
+        self.case, self.domain, self.loop, self.comm = case, domain, loop, domain.comm
+        self.window = rest_window(case)
+        self.initial_nodes = domain.step.node_count()
+        self.fields = loop.field_writer()
+        self.series = loop.table("timeseries.csv", TIMESERIES_COLUMNS)
+        self.outline_table = loop.table("outlines.csv", OUTLINE_COLUMNS)
+        self.history: list[dict] = []
+        self.outlines = [(0.0, _outline(domain))]          # rank 0: (t, segments (m, 2, 2)); None elsewhere
+        if self.fields:
+            self.fields.write(domain.step, 0.0)            # the column as placed
+        self.rest = {"peak": 0.0, "peak_time": 0.0, "below_since": None}
+        self.reason = None
+
+    def record(self, t: float, dt: float) -> None:
+        step, comm = self.domain.step, self.comm
         owned = step.msh.geometry.index_map().size_local
         floor = step.contact.tool_loads(step.contact_forces, owned, step.time)[0]
         x = step.msh.geometry.x
@@ -174,77 +198,40 @@ def run(case: Case, outdir: Path) -> dict:
                "floor_normal_force_n": -float(floor["force_n"][1]),
                "floor_tangential_force_n": float(floor["force_n"][0]),
                "wall_force_n": step.support_force([initial.AXIS], 0),
-               "weight_n": mcfg.density * case.gravity * volume, "volume_m3": volume}
-        series.write(row)
-        history.append(row)
-        segments = _outline(domain)
+               "weight_n": self.case.material.density * self.case.gravity * volume, "volume_m3": volume}
+        self.series.write(row)
+        self.history.append(row)
+        segments = _outline(self.domain)
         if comm.rank == 0:
-            outline_table.write_many([{"time_s": t, "x0_m": s[0, 0], "y0_m": s[0, 1], "x1_m": s[1, 0],
-                                       "y1_m": s[1, 1]} for s in segments])
-            outlines.append((t, segments))
-        if fields:
-            fields.write(step, t)
-        return row
+            self.outline_table.write_many([{"time_s": t, "x0_m": s[0, 0], "y0_m": s[0, 1], "x1_m": s[1, 0],
+                                            "y1_m": s[1, 1]} for s in segments])
+            self.outlines.append((t, segments))
+        if self.fields:
+            self.fields.write(step, t)
+        if self.at_rest(row) and not self.loop.at_end(t):
+            rest = self.rest
+            self.reason = (f"at rest: kinetic energy below {REST_FRACTION:g} of its peak ({rest['peak']:.3g} J at "
+                           f"t = {rest['peak_time']:.3g} s) since t = {rest['below_since']:.3g} s (rest window "
+                           f"{self.window:.3g} s)")
 
-    def at_rest(row: dict) -> bool:
-        energy, t = row["kinetic_energy_j"], row["time_s"]
-        if energy > state["peak"]:
-            state["peak"], state["peak_time"] = energy, t
-        if state["peak"] > 0.0 and energy < REST_FRACTION * state["peak"]:
-            if state["below_since"] is None:
-                state["below_since"] = t
-            return t - state["below_since"] >= window * (1.0 - 1e-9)
-        state["below_since"] = None
+    def at_rest(self, row: dict) -> bool:
+        """Has the kinetic energy stayed below `REST_FRACTION` of its peak for the rest window, up to `row`?"""
+        rest, energy, t = self.rest, row["kinetic_energy_j"], row["time_s"]
+        if energy > rest["peak"]:
+            rest["peak"], rest["peak_time"] = energy, t
+        if rest["peak"] > 0.0 and energy < REST_FRACTION * rest["peak"]:
+            if rest["below_since"] is None:
+                rest["below_since"] = t
+            return t - rest["below_since"] >= self.window * (1.0 - 1e-9)
+        rest["below_since"] = None
         return False
 
-    t, steps = 0.0, 0
-    proposed = case.time.dt
-    next_output = every
-    stopped_because = f"end time [time] end = {end:g} s reached"
-    failure = None
-    try:
-        with Progress(comm, end, headline="(L-L0)/L0") as progress:
-            while t < end * (1.0 - 1e-12):
-                clipped = min(proposed, end - t, max(next_output - t, case.time.min_dt))
-                output_step = t + clipped >= min(next_output, end) * (1.0 - 1e-9)
-                dt = advance(domain.step, clipped, control, t, store_reactions=output_step)
-                t += dt
-                steps += 1
-                domain.step_taken()
-                if t >= next_output * (1.0 - 1e-9) or t >= end * (1.0 - 1e-12):
-                    row = record(t, dt)
-                    next_output += every
-                    if at_rest(row) and t < end * (1.0 - 1e-12):
-                        stopped_because = (f"at rest: kinetic energy below {REST_FRACTION:g} of its peak "
-                                           f"({state['peak']:.3g} J at t = {state['peak_time']:.3g} s) since "
-                                           f"t = {state['below_since']:.3g} s (rest window {window:.3g} s)")
-                        break
-                if domain.due():
-                    domain.remesh()
-                runout = (history[-1]["front_m"] - col.width) / col.width if history else 0.0
-                progress.update(t, dt, domain.step.node_count(), runout)
-                proposed = control.next_dt(domain.step, dt if dt < clipped else proposed)
-    except SimulationError as exc:
-        failure = exc
-        stopped_because = f"failed: {exc}"
-    finally:
-        if fields:
-            fields.close()
-        series.close()
-        outline_table.close()
+    def stop_reason(self) -> str | None:
+        return self.reason
 
-    summary = collapse_summary(case, domain, history, t, steps, initial_nodes, state, stopped_because)
-    summary["not_modelled"] = notes
-    summary["wall_time_s"] = time.perf_counter() - wall_clock
-    summary["ranks"] = comm.size
-    summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
-    summary["figures"] = figures(outdir, case, domain, history, outlines, summary) if case.output.figures and \
-        history else []
-    write_summary(comm, outdir / "summary.json", summary)
-    domain.step.destroy()
-    if failure is not None:
-        raise failure
-    return summary
+    def headline_value(self) -> float:
+        width = self.case.column.width
+        return (self.history[-1]["front_m"] - width) / width if self.history else 0.0
 
 
 # ------------------------------------------------------------------------------------------------ diagnostics

@@ -35,7 +35,6 @@ whole charge's. `rods.csv` holds every rod's position, angle and speed at the ou
 from __future__ import annotations
 
 import math
-import time
 from functools import partial
 from pathlib import Path
 
@@ -44,14 +43,13 @@ from mpi4py import MPI
 
 from dolfinx_pfem.config import Case
 from dolfinx_pfem.errors import ConfigError
-from dolfinx_pfem.io import FieldWriter, TableWriter, write_summary
+from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.particle_state import gather_state
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
-from dolfinx_pfem.progress import Progress
 from dolfinx_pfem.scenes import mill_report
 from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
-from dolfinx_pfem.solver import TimeControl, advance, step_towards
+from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, halve_towards_stop, time_control
 from dolfinx_pfem.rods import RodSystem
 from dolfinx_pfem.tools import Disk, ToolSet, critical_speed, mill_tools
 
@@ -128,17 +126,17 @@ def run(case: Case, outdir: Path) -> dict:
     """Turn the drum from rest through the ramp and the full-speed revolutions; returns the summary."""
     validate(case)
     comm = MPI.COMM_WORLD
-    wall_clock = time.perf_counter()
     mill = case.mill
-    radius, depth = 0.5 * mill.diameter, mill.depth
     plan = schedule(case)
+    loop = TimeLoop(case, outdir, plan["end_s"], time_control(case, largest_step(case, plan)),
+                    approach=halve_towards_stop)
     tools = mill_tools(mill.diameter, mill.lifters, mill.lifter_diameter, plan["omega_rad_s"], mill.ramp_time,
                        mill.wall_friction, phase=LIFTER_PHASE, fillet=LIFTER_FILLET * mill.lifter_diameter)
     drum = tools[0]
     rod_radii, rod_densities = rod_charge(case)
-    particles, level, centres = initial.mill_charge(radius, mill.filling, mill.lifters, mill.lifter_diameter,
-                                                    case.mesh.size, phase=LIFTER_PHASE, surface=drum.evaluate,
-                                                    rods=rod_radii, comm=comm)
+    particles, level, centres = initial.mill_charge(0.5 * mill.diameter, mill.filling, mill.lifters,
+                                                    mill.lifter_diameter, case.mesh.size, phase=LIFTER_PHASE,
+                                                    surface=drum.evaluate, rods=rod_radii, comm=comm)
     rods = [Disk(centre, r, density=rho, name=f"rod{k + 1}", friction=mill.wall_friction)
             for k, (centre, r, rho) in enumerate(zip(comm.bcast(centres, root=0), rod_radii, rod_densities))]
     tools = ToolSet([drum, *rods])
@@ -147,107 +145,109 @@ def run(case: Case, outdir: Path) -> dict:
     build = step_builder(case, [], tools, rods=system)
     domain = PfemDomain(comm, particles, build, RemeshSettings.from_case(
         case.mesh, case.mesh.size, obstacles=[partial(inside_tools, tools)]))
-    mass = case.material.density * domain.ledger.initial * depth
-    rods_mass = sum(rod.mass for rod in rods) * depth
-    rest_centroid = (mass * charge_centroid(domain.step)
-                     + depth * sum((rod.mass * rod.centre(0.0) for rod in rods), np.zeros(2))) / (mass + rods_mass)
+    scene = TumblingCharge(case, domain, tools, system, loop)
+    # The snapshots of the figures: at rest, at the end of the ramp and at the end.
+    events = ([Event("ramp end", mill.ramp_time)] if mill.ramp_time > 0 else []) + [Event("end", plan["end_s"])]
+    loop.run(domain, scene, tuple(events))
+    return finish(case, outdir, loop, domain, scene, plan, level)
 
-    end = plan["end_s"]
-    control = TimeControl(dt=case.time.dt, min_dt=case.time.min_dt, max_dt=largest_step(case, plan),
-                          adaptive=case.time.adaptive, travel_limit=case.time.travel_limit)
-    fields = FieldWriter(comm, outdir) if case.output.fields else None
-    series = TableWriter(comm, outdir / "timeseries.csv", TIMESERIES_COLUMNS)
-    rod_table = TableWriter(comm, outdir / "rods.csv", ROD_COLUMNS) if rods else None
-    history, snapshots = [], []
-    interval = IntervalMean()
-    snapshot_times = [0.0, mill.ramp_time, end]
 
-    def snapshot(t):
+class TumblingCharge(Scene):
+    """The mill's outputs: the drum's torques averaged over every step of an output interval (`IntervalMean`), the
+    charge's state and the rods at the output times, the charge's snapshots for the figures at the events."""
+
+    headline = "torque N·m"
+    reactions_every_step = True
+
+    def __init__(self, case: Case, domain: PfemDomain, tools: ToolSet, system: RodSystem | None, loop: TimeLoop):
+        self.case, self.domain, self.tools, self.system = case, domain, tools, system
+        self.drum, self.rods = tools[0], list(tools)[1:]
+        self.depth = case.mill.depth
+        self.mass = case.material.density * domain.ledger.initial * self.depth
+        self.rods_mass = sum(rod.mass for rod in self.rods) * self.depth
+        self.rest_centroid = (self.mass * charge_centroid(domain.step) + self.depth * sum(
+            (rod.mass * rod.centre(0.0) for rod in self.rods), np.zeros(2))) / (self.mass + self.rods_mass)
+        self.fields = loop.field_writer()
+        self.series = loop.table("timeseries.csv", TIMESERIES_COLUMNS)
+        self.rod_table = loop.table("rods.csv", ROD_COLUMNS) if self.rods else None
+        self.history, self.snapshots = [], []
+        self.interval = IntervalMean()
+        self.snapshot(0.0)
+
+    def snapshot(self, t: float) -> None:
+        """Keep the charge at time `t` for the figures (rank 0)."""
+        domain, drum = self.domain, self.drum
         state = gather_state(domain.step, domain.bundle, domain.particles)
-        if comm.rank == 0:
-            snapshots.append({"time_s": t, "lifter_centres": drum.lifter_centres(t), "points": state.mesh.points,
-                              "triangles": state.mesh.triangles,
-                              "speed_m_s": np.linalg.norm(state.nodal["velocity"], axis=1),
-                              "pressure_pa": -state.nodal["pressure"],
-                              "plastic_factor": state.cells["plastic_factor"],
-                              "rods": [(*rod.centre(t), rod.radius) for rod in rods]})
+        if domain.comm.rank == 0:
+            self.snapshots.append({"time_s": t, "lifter_centres": drum.lifter_centres(t),
+                                   "points": state.mesh.points, "triangles": state.mesh.triangles,
+                                   "speed_m_s": np.linalg.norm(state.nodal["velocity"], axis=1),
+                                   "pressure_pa": -state.nodal["pressure"],
+                                   "plastic_factor": state.cells["plastic_factor"],
+                                   "rods": [(*rod.centre(t), rod.radius) for rod in self.rods]})
 
-    def record(t, dt):
-        step = domain.step
-        row = energy_torque(interval.means())
-        row.update(charge_state(step, t, mass, depth, case.gravity, system))
+    def after_step(self, t: float, dt: float) -> None:
+        self.interval.add(drum_torques(self.domain.step, self.drum, t, self.depth), dt)
+
+    def record(self, t: float, dt: float) -> None:
+        step, drum, system, depth = self.domain.step, self.drum, self.system, self.depth
+        row = energy_torque(self.interval.means())
+        row.update(charge_state(step, t, self.mass, depth, self.case.gravity, system))
         row.update({"time_s": t, "dt_s": dt, "nodes": step.node_count(), "drum_angle_rad": drum.angle(t),
                     "drum_speed_rad_s": drum.angular_velocity(t),
-                    "repose_angle_deg": repose_angle(domain, tools, t, case.mesh.size),
-                    "max_velocity_m_s": step.max_speed(), "max_penetration_m": deepest_penetration(step, tools, t),
-                    "volume_m3": step.volume() * depth, "remeshes": len(domain.reports),
+                    "repose_angle_deg": repose_angle(self.domain, self.tools, t, self.case.mesh.size),
+                    "max_velocity_m_s": step.max_speed(),
+                    "max_penetration_m": deepest_penetration(step, self.tools, t),
+                    "volume_m3": step.volume() * depth, "remeshes": len(self.domain.reports),
                     "rods_kinetic_energy_j": system.kinetic_energy() * depth if system else 0.0,
                     "rods_wall_penetration_rel": system.wall_penetration_rel if system else 0.0,
-                    "rigid_bulk_plastic_share": rigid_bulk_plastic_share(step, drum, t, radius)})
-        series.write(row)
-        for k, rod in enumerate(rods):
-            rod_table.write({"time_s": t, "rod": k + 1, "diameter_m": 2.0 * rod.radius, "x_m": rod.centre(t)[0],
-                             "y_m": rod.centre(t)[1], "angle_rad": rod.angle(t),
-                             "speed_m_s": float(np.hypot(*rod.centre_velocity(t)))})
-        history.append(row)
-        if fields and len(history) % FIELDS_EVERY == 1:
-            fields.write(step, t)
+                    "rigid_bulk_plastic_share": rigid_bulk_plastic_share(step, drum, t, 0.5 * self.case.mill.diameter)})
+        self.series.write(row)
+        for k, rod in enumerate(self.rods):
+            self.rod_table.write({"time_s": t, "rod": k + 1, "diameter_m": 2.0 * rod.radius,
+                                  "x_m": rod.centre(t)[0], "y_m": rod.centre(t)[1], "angle_rad": rod.angle(t),
+                                  "speed_m_s": float(np.hypot(*rod.centre_velocity(t)))})
+        self.history.append(row)
+        if self.fields and len(self.history) % FIELDS_EVERY == 1:
+            self.fields.write(step, t)
 
-    snapshot(0.0)
-    t, steps = 0.0, 0
-    proposed = case.time.dt
-    next_output = case.output.every
-    with Progress(comm, end, headline="torque N·m") as progress:
-        while t < end * (1.0 - 1e-12):
-            stops = [next_output, end] + ([mill.ramp_time] if t < mill.ramp_time else [])
-            clipped = step_towards(proposed, t, min(stops), case.time.min_dt)
-            dt = advance(domain.step, clipped, control, t, store_reactions=True)
-            t += dt
-            steps += 1
-            interval.add(drum_torques(domain.step, drum, t, depth), dt)
-            domain.step_taken()
-            if t >= next_output * (1.0 - 1e-9) or t >= end * (1.0 - 1e-12):
-                record(t, dt)
-                next_output += case.output.every
-            if any(abs(t - ts) < 1e-9 * max(1.0, ts) for ts in snapshot_times[1:]):
-                snapshot(t)
-            if domain.due():
-                domain.remesh()
-            progress.update(t, dt, domain.step.node_count(), history[-1]["torque_tractions_nm"] if history else 0.0)
-            proposed = control.next_dt(domain.step, dt if dt < clipped else proposed)
-    if fields:
-        fields.close()
-    series.close()
-    if rod_table:
-        rod_table.close()
+    def at_event(self, event: Event, t: float) -> None:
+        self.snapshot(t)
 
-    step = domain.step
+    def headline_value(self) -> float:
+        return self.history[-1]["torque_tractions_nm"] if self.history else 0.0
+
+
+def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: TumblingCharge, plan: dict,
+           level: float) -> dict:
+    """The summary (the steady revolution's analysis, `mill_report`) and the figures; writes summary.json."""
+    comm, mill, step, system = domain.comm, case.mill, domain.step, scene.system
     volume = step.volume()
-    summary = {"scene": "mill", "model": case.model, "time_s": t, "steps": steps, "nodes": step.node_count(),
-               "remeshes": len(domain.reports), **plan, "speed_fraction": mill.speed_fraction,
-               "max_dt_s": control.max_dt,
-               "charge_mass_kg": mass, "rest_level_m": level, "rest_centroid_distance_m": float(np.hypot(*rest_centroid)),
-               "volume_change_rel": domain.ledger.material_change(volume) / domain.ledger.initial,
-               "volume_drift_rel": volume / domain.ledger.initial - 1.0,
-               "volume_merged_rel": sum(report.volume_merged for report in domain.reports) / domain.ledger.initial,
-               "volume_compacted_rel": sum(report.volume_compacted for report in domain.reports)
-               / domain.ledger.initial,
-               "volume_torn_rel": sum(report.volume_torn for report in domain.reports) / domain.ledger.initial,
+    initial_volume = domain.ledger.initial
+    summary = {"scene": "mill", "model": case.model, "time_s": loop.t, "steps": loop.steps,
+               "nodes": step.node_count(), "remeshes": len(domain.reports), **plan,
+               "speed_fraction": mill.speed_fraction, "max_dt_s": loop.control.max_dt, "charge_mass_kg": scene.mass,
+               "rest_level_m": level, "rest_centroid_distance_m": float(np.hypot(*scene.rest_centroid)),
+               "volume_change_rel": domain.ledger.material_change(volume) / initial_volume,
+               "volume_drift_rel": volume / initial_volume - 1.0,
+               "volume_merged_rel": sum(report.volume_merged for report in domain.reports) / initial_volume,
+               "volume_compacted_rel": sum(report.volume_compacted for report in domain.reports) / initial_volume,
+               "volume_torn_rel": sum(report.volume_torn for report in domain.reports) / initial_volume,
                "volume_ledger": domain.ledger.as_dict(volume)}
-    summary["rods"] = len(rods)
-    summary["rods_mass_kg"] = rods_mass
+    summary["rods"] = len(scene.rods)
+    summary["rods_mass_kg"] = scene.rods_mass
     summary["rods_wall_penetration_rel"] = system.wall_penetration_rel if system else 0.0
     summary["rods_overlap_m"] = system.overlap if system else 0.0
-    summary.update(mill_report.steady_revolution(history, plan, mill.lifters, mass + rods_mass, case.gravity,
-                                                 summary["rest_centroid_distance_m"]))
-    summary["max_penetration_m"] = max(row["max_penetration_m"] for row in history)
-    summary["wall_time_s"] = time.perf_counter() - wall_clock
-    summary["wall_time_per_simulated_s"] = summary["wall_time_s"] / t
+    summary.update(mill_report.steady_revolution(scene.history, plan, mill.lifters, scene.mass + scene.rods_mass,
+                                                 case.gravity, summary["rest_centroid_distance_m"]))
+    summary["max_penetration_m"] = max(row["max_penetration_m"] for row in scene.history)
+    summary["wall_time_s"] = loop.wall_time()
+    summary["wall_time_per_simulated_s"] = summary["wall_time_s"] / loop.t
     summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     figures = []
     if case.output.figures and comm.rank == 0:
-        figures = mill_report.figures(outdir, case, history, snapshots, summary)
+        figures = mill_report.figures(outdir, case, scene.history, scene.snapshots, summary)
     summary["figures"] = comm.bcast(figures, root=0)
     write_summary(comm, outdir / "summary.json", summary)
     step.destroy()

@@ -34,24 +34,22 @@ an interrupted run from it, appending to the same files.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 from dolfinx_pfem import plots
-from dolfinx_pfem.checkpoint import read_checkpoint, remove_checkpoint, write_checkpoint
-from dolfinx_pfem.config import Case, case_to_toml
-from dolfinx_pfem.errors import ConfigError
-from dolfinx_pfem.io import FieldWriter, TableWriter, remove_snapshots_except, write_summary
+from dolfinx_pfem.checkpoint import remove_checkpoint
+from dolfinx_pfem.config import Case
+from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.remesh import Box, SizeField
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
-from dolfinx_pfem.progress import Progress
 from dolfinx_pfem.scenes import silo_report
 from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
-from dolfinx_pfem.solver import DirichletCondition, MixedStep, TimeControl, advance
+from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, read_resume_checkpoint, time_control
+from dolfinx_pfem.solver import DirichletCondition, MixedStep
 from dolfinx_pfem.tools import silo_tools
 
 TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "kinetic_energy_j", "max_velocity_m_s", "gravity_m_s2",
@@ -80,17 +78,7 @@ def resume(case: Case, outdir: Path) -> dict:
 
     Raises ConfigError when there is no usable checkpoint for this case (nothing is changed then).
     """
-    comm = MPI.COMM_WORLD
-    error, checkpoint = None, None
-    if comm.rank == 0:
-        try:
-            checkpoint = read_checkpoint(outdir, case_to_toml(case))
-        except ConfigError as exc:
-            error = exc
-    error = comm.bcast(error, root=0)
-    if error is not None:
-        raise error
-    return run(case, outdir, checkpoint=checkpoint)
+    return run(case, outdir, checkpoint=read_resume_checkpoint(MPI.COMM_WORLD, case, outdir))
 
 
 def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
@@ -99,12 +87,10 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     With `checkpoint` (rank 0's payload of `resume`), continue from it instead of starting.
     """
     comm = MPI.COMM_WORLD
-    wall_clock = time.perf_counter()
-    resumed = comm.bcast(checkpoint is not None, root=0)
-    silo, mcfg = case.silo, case.material
+    silo = case.silo
+    loop = TimeLoop(case, outdir, case.time.end, time_control(case), checkpoint=checkpoint)
     axisymmetric = case.model == "axisymmetric"
-    radius, height = 0.5 * silo.diameter, silo.fill_height
-    outlet_radius = 0.5 * silo.outlet_diameter
+    radius, outlet_radius = 0.5 * silo.diameter, 0.5 * silo.outlet_diameter
 
     # Wall, floor (with the rounded outlet lip) and gate are frictional contact tools; only the axis is a support.
     # Tools are evaluated at the end of each step: the gate must still be there for the step ending at the opening.
@@ -117,47 +103,50 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     sink_level = -0.5 * silo.outlet_diameter
     size_field = SizeField.silo(outlet_radius, case.mesh.size, case.mesh.fine_size)
     settings = RemeshSettings.from_case(case.mesh, size_field, sinks=(Box(ymax=sink_level),))
-    levels = marker_levels(case)
-    if resumed:
-        domain = PfemDomain.resume(comm, checkpoint["books"] if comm.rank == 0 else None, build, settings,
-                                   axisymmetric=axisymmetric)
-        loop = comm.bcast(checkpoint["loop"] if comm.rank == 0 else None, root=0)
+    if loop.resumed:
+        domain = loop.resumed_domain(build, settings, axisymmetric=axisymmetric)
     else:
-        particles = initial.silo_fill(radius, height, outlet_radius, case.mesh.size, case.mesh.fine_size, comm=comm)
+        particles = initial.silo_fill(radius, silo.fill_height, outlet_radius, case.mesh.size, case.mesh.fine_size,
+                                      comm=comm)
         domain = PfemDomain(comm, particles, build, settings, axisymmetric=axisymmetric)
-        domain.add_tracers(np.array([[r, z] for z in levels for r in np.linspace(0.0, radius, MARKERS_PER_LEVEL)])
+        domain.add_tracers(np.array([[r, z] for z in marker_levels(case)
+                                     for r in np.linspace(0.0, radius, MARKERS_PER_LEVEL)])
                            if comm.rank == 0 else None)
-        loop = {"time_s": 0.0, "steps": 0, "proposed_dt_s": case.time.dt, "next_output_s": case.output.every,
-                "confinement": None, "history": [], "wall_time_s": 0.0, "resumed_from_s": []}
-    volume0 = domain.ledger.initial
+    scene = Discharge(case, domain, tools, loop)
+    stopped_because = loop.run(domain, scene, events=(Event("gate opens", silo.outlet_open_time, output=True),))
+    return finish(case, outdir, loop, domain, scene, stopped_because or f"[time] end = {case.time.end} s reached")
 
-    end = case.time.end
-    control = TimeControl(dt=case.time.dt, min_dt=case.time.min_dt, max_dt=case.time.max_dt,
-                          adaptive=case.time.adaptive, travel_limit=case.time.travel_limit)
-    keep_until = loop["time_s"] if resumed else None
-    segment = len(loop["resumed_from_s"]) + resumed
-    snapshots = checkpoint["fields"] if resumed and comm.rank == 0 else None
-    if resumed and comm.rank == 0:
-        remove_snapshots_except(outdir, snapshots)
-    comm.Barrier()
-    fields = FieldWriter(comm, outdir, snapshots, segment) if case.output.fields else None
-    series = TableWriter(comm, outdir / "timeseries.csv", TIMESERIES_COLUMNS, keep_until)
-    wall_table = TableWriter(comm, outdir / "wall_pressure.csv", WALL_PRESSURE_COLUMNS, keep_until)
-    marker_table = TableWriter(comm, outdir / "markers.csv", MARKER_COLUMNS, keep_until)
-    history = loop["history"]
-    profiles = checkpoint["profiles"] if resumed and comm.rank == 0 else []
-    confinement = loop["confinement"]
-    resumed_from = loop["resumed_from_s"] + ([loop["time_s"]] if resumed else [])
-    case_text = case_to_toml(case)
-    checkpoint_interval = 60.0 * case.output.checkpoint_minutes
-    last_checkpoint = time.perf_counter()
 
-    def gravity_at(t):
-        return case.gravity * (min(1.0, t / silo.fill_time) if silo.fill_time > 0 else 1.0)
+class Discharge(Scene):
+    """The silo's outputs: the time series, the wall's pressure profile and the markers at every output time, the
+    confinement results when the gate opens; the fill is ramped by gravity over `[silo] fill_time`, and the run
+    stops once `[silo] discharge_volume` has left."""
 
-    def record(t, dt):
+    headline = "discharged m³"
+
+    def __init__(self, case: Case, domain: PfemDomain, tools, loop: TimeLoop):
+        self.case, self.domain, self.tools, self.comm = case, domain, tools, domain.comm
+        self.levels = marker_levels(case)
+        self.fields = loop.field_writer()
+        self.series = loop.table("timeseries.csv", TIMESERIES_COLUMNS)
+        self.wall_table = loop.table("wall_pressure.csv", WALL_PRESSURE_COLUMNS)
+        self.marker_table = loop.table("markers.csv", MARKER_COLUMNS)
+        saved = loop.scene or {"confinement": None, "history": [], "profiles": []}
+        self.confinement, self.history = saved["confinement"], saved["history"]
+        self.profiles = saved["profiles"] if self.comm.rank == 0 else []     # rank 0's wall pressure profiles
+
+    def gravity_at(self, t: float) -> float:
+        """Gravity at time `t`, m/s²: ramped from 0 to g over `[silo] fill_time`."""
+        fill_time = self.case.silo.fill_time
+        return self.case.gravity * (min(1.0, t / fill_time) if fill_time > 0 else 1.0)
+
+    def before_step(self, t: float, dt: float) -> None:
+        self.domain.step.set_gravity(self.gravity_at(t + dt))
+
+    def record(self, t: float, dt: float) -> None:
+        domain, history, comm = self.domain, self.history, self.comm
         step = domain.step
-        gravity = gravity_at(t)
+        gravity = self.gravity_at(t)
         owned = step.msh.geometry.index_map().size_local
         loads = {load["tool"]: load for load in step.contact.tool_loads(step.contact_forces, owned, t)}
         discharged = domain.ledger.sinks
@@ -166,83 +155,58 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
         row = {"time_s": t, "dt_s": dt, "nodes": step.node_count(), "kinetic_energy_j": step.kinetic_energy(),
                "max_velocity_m_s": step.max_speed(), "gravity_m_s2": gravity,
                "bottom_force_n": -float(loads["floor"]["force_n"][1] + loads["gate"]["force_n"][1]),
-               "weight_n": mcfg.density * gravity * step.volume(),
+               "weight_n": self.case.material.density * gravity * step.volume(),
                "wall_friction_force_n": -float(loads["wall"]["force_n"][1]), "discharged_volume_m3": discharged,
                "flow_rate_m3_s": rate, "volume_m3": step.volume(), "remeshes": len(domain.reports),
-               "max_penetration_m": deepest_penetration(step, tools, t)}
-        series.write(row)
+               "max_penetration_m": deepest_penetration(step, self.tools, t)}
+        self.series.write(row)
         history.append(row)
-        profile = wall_pressure_profile(step, radius, axisymmetric)
+        profile = wall_pressure_profile(step, 0.5 * self.case.silo.diameter, self.case.model == "axisymmetric")
         tracers = domain.tracer_positions()
         if comm.rank == 0:
-            tracers = tracers.reshape(len(levels), MARKERS_PER_LEVEL, 2)
-            marker_table.write_many([{"time_s": t, "discharged_volume_m3": discharged, "level": k, "index": i,
-                                      "x_m": x, "y_m": y}
-                                     for k, line in enumerate(tracers) for i, (x, y) in enumerate(line)])
-            wall_table.write_many([{"time_s": t, "height_m": z, "wall_pressure_pa": pw, "material_pressure_pa": pm}
-                                   for z, pw, pm in zip(*profile)])
-            profiles.append((t, *profile))
-        if fields:
-            fields.write(step, t)
+            tracers = tracers.reshape(len(self.levels), MARKERS_PER_LEVEL, 2)
+            self.marker_table.write_many([{"time_s": t, "discharged_volume_m3": discharged, "level": k, "index": i,
+                                           "x_m": x, "y_m": y}
+                                          for k, line in enumerate(tracers) for i, (x, y) in enumerate(line)])
+            self.wall_table.write_many([{"time_s": t, "height_m": z, "wall_pressure_pa": pw,
+                                         "material_pressure_pa": pm} for z, pw, pm in zip(*profile)])
+            self.profiles.append((t, *profile))
+        if self.fields:
+            self.fields.write(step, t)
 
-    t, steps = loop["time_s"], loop["steps"]
-    proposed = loop["proposed_dt_s"]     # the step the controller wants; output times may clip the one taken
-    next_output = loop["next_output_s"]
-    stopped_because = f"[time] end = {end} s reached"
-    with Progress(comm, end, headline="discharged m³") as progress:
-        while t < end * (1.0 - 1e-12):
-            # Output times and the gate's opening clip the step taken, never the controller's proposal.
-            stops = [next_output, end] + ([silo.outlet_open_time] if t < silo.outlet_open_time else [])
-            clipped = min(proposed, max(min(stops) - t, case.time.min_dt))
-            output_step = t + clipped >= min(next_output, end) * (1.0 - 1e-9)
-            opening_step = confinement is None and t + clipped >= silo.outlet_open_time * (1.0 - 1e-9)
-            domain.step.set_gravity(gravity_at(t + clipped))
-            dt = advance(domain.step, clipped, control, t, store_reactions=output_step or opening_step)
-            t += dt
-            steps += 1
-            domain.step_taken()
-            if opening_step and t >= silo.outlet_open_time * (1.0 - 1e-9):
-                record(t, dt)
-                confinement = confinement_summary(case, domain.step, history, profiles, volume0, comm)
-            elif t >= next_output * (1.0 - 1e-9) or t >= end * (1.0 - 1e-12):
-                record(t, dt)
-            if t >= next_output * (1.0 - 1e-9):
-                next_output += case.output.every
-            remeshed = domain.due()
-            if remeshed:
-                domain.remesh()
-            discharged = domain.ledger.sinks
-            progress.update(t, dt, domain.step.node_count(), discharged)
-            if silo.discharge_volume is not None and discharged >= silo.discharge_volume:
-                stopped_because = f"[silo] discharge_volume = {silo.discharge_volume} m³ has left"
-                break
-            proposed = control.next_dt(domain.step, dt if dt < clipped else proposed)
-            if remeshed and checkpoint_interval > 0 and time.perf_counter() - last_checkpoint >= checkpoint_interval:
-                books = domain.books()
-                now = {"time_s": t, "steps": steps, "proposed_dt_s": proposed, "next_output_s": next_output,
-                       "confinement": confinement, "history": history, "resumed_from_s": resumed_from,
-                       "wall_time_s": loop["wall_time_s"] + time.perf_counter() - wall_clock}
-                write_checkpoint(comm, outdir, case_text,
-                                 {"books": books, "loop": now, "profiles": profiles,
-                                  "fields": fields.snapshots if fields else {}} if comm.rank == 0 else None)
-                last_checkpoint = time.perf_counter()
-    if fields:
-        fields.close()
-    series.close()
-    wall_table.close()
-    marker_table.close()
+    def at_event(self, event: Event, t: float) -> None:
+        """The gate opens: the confinement stage's results."""
+        self.confinement = confinement_summary(self.case, self.domain.step, self.history, self.profiles,
+                                               self.domain.ledger.initial, self.comm)
 
-    step = domain.step
-    summary = {"scene": "silo", "model": case.model, "time_s": t, "steps": steps, "nodes": step.node_count(),
-               "remeshes": len(domain.reports), "stopped_because": stopped_because,
+    def stop_reason(self) -> str | None:
+        volume = self.case.silo.discharge_volume
+        if volume is not None and self.domain.ledger.sinks >= volume:
+            return f"[silo] discharge_volume = {volume} m³ has left"
+        return None
+
+    def headline_value(self) -> float:
+        return self.domain.ledger.sinks
+
+    def state(self) -> dict:
+        return {"confinement": self.confinement, "history": self.history, "profiles": self.profiles}
+
+
+def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: Discharge,
+           stopped_because: str) -> dict:
+    """The summary and the figures of the run; writes summary.json and removes the checkpoint."""
+    comm, silo, step = domain.comm, case.silo, domain.step
+    history, profiles, confinement = scene.history, scene.profiles, scene.confinement
+    summary = {"scene": "silo", "model": case.model, "time_s": loop.t, "steps": loop.steps,
+               "nodes": step.node_count(), "remeshes": len(domain.reports), "stopped_because": stopped_because,
                "solved_share_of_silo": 1.0 / silo_report.symmetry_copies(case.model)}
     summary["confinement"] = confinement
     summary.update(discharge_summary(case, domain, history))
     if confinement is not None:
         summary.update(comm.bcast(silo_report.discharge_report(outdir, case) if comm.rank == 0 else None, root=0))
     summary["not_modelled"] = []
-    summary["wall_time_s"] = loop["wall_time_s"] + time.perf_counter() - wall_clock
-    summary["resumed_from_s"] = resumed_from
+    summary["wall_time_s"] = loop.wall_time()
+    summary["resumed_from_s"] = loop.resumed_from
     summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     figures = []

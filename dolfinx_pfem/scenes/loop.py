@@ -1,0 +1,266 @@
+"""The time loop every scene runs: Δt towards the stops, outputs, events, remeshes, checkpoints, resume, stops.
+
+A scene supplies its tools, domain and measurements as a `Scene` (what it records at an output time, does at
+an event, measures after every step, and when it must stop); `TimeLoop.run` owns the rest, step by step:
+
+1. the step taken is the controller's proposal (`solver.TimeControl.next_dt`) clipped towards the next stop,
+   the nearest of the next output time (every `[output] every` s), the end and the `Event` times not yet passed,
+   by the scene's `approach` rule; a failed step is halved (`solver.advance`);
+2. the scene measures the step, then records its outputs when the step reached an output time, an output event
+   or the end (once, however many of them it reached), then acts at the events it reached;
+3. the domain remeshes when due; a checkpoint is written right after a remesh every `[output]
+   checkpoint_minutes` of wall time (`checkpoint`), from which `TimeLoop` with `checkpoint=` continues;
+4. the run stops at the end, or as soon as the scene's `stop_reason` holds: asked after the outputs (a rest test
+   on the recorded rows stops before a remesh) and again after the remesh (material leaves through a sink there).
+
+The controller's next proposal follows the step taken when that was cut short by a failure, else the previous
+proposal: output times clip the step taken, never the proposal.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from mpi4py import MPI
+
+from dolfinx_pfem.checkpoint import read_checkpoint, write_checkpoint
+from dolfinx_pfem.config import Case, case_to_toml
+from dolfinx_pfem.errors import ConfigError
+from dolfinx_pfem.io import FieldWriter, TableWriter, remove_snapshots_except
+from dolfinx_pfem.pfem import PfemDomain
+from dolfinx_pfem.progress import Progress
+from dolfinx_pfem.solver import TimeControl, advance, step_towards
+
+#: A step that ends within this relative shortfall of a stop (an output or event time) has reached it: the step
+#: towards a stop is its rest, so it lands there but for round-off.
+ARRIVAL = 1e-9
+#: The run has reached its end within this relative shortfall of it.
+END_ARRIVAL = 1e-12
+
+
+def time_control(case: Case, max_dt: float | None = None) -> TimeControl:
+    """The case's `[time]` Δt controller, with a scene's own largest step `max_dt` (s) in place of `[time] max_dt`."""
+    t = case.time
+    return TimeControl(dt=t.dt, min_dt=t.min_dt, max_dt=t.max_dt if max_dt is None else max_dt,
+                       adaptive=t.adaptive, travel_limit=t.travel_limit)
+
+
+def reached(t: float, stop: float) -> bool:
+    """Has time `t` (s) reached `stop` (s), up to the round-off of landing there (`ARRIVAL`)?"""
+    return t >= stop * (1.0 - ARRIVAL)
+
+
+def clip_to_stop(proposed: float, t: float, stop: float, end: float, min_dt: float) -> float:
+    """The proposal, or the rest to the next `stop` when shorter, never below `min_dt` (s)."""
+    return min(proposed, max(stop - t, min_dt))
+
+
+def clip_to_stop_within_end(proposed: float, t: float, stop: float, end: float, min_dt: float) -> float:
+    """`clip_to_stop`, and never past the `end` (s): the last step may be shorter than `min_dt`."""
+    return min(proposed, end - t, max(stop - t, min_dt))
+
+
+def halve_towards_stop(proposed: float, t: float, stop: float, end: float, min_dt: float) -> float:
+    """`solver.step_towards`: the rest to the next `stop` when it fits, half of it when it is less than two
+    proposals (no sliver of a step), else the proposal (s)."""
+    return step_towards(proposed, t, stop, min_dt)
+
+
+@dataclass(frozen=True)
+class Event:
+    """A time the steps land on, s, at which the scene acts (`Scene.at_event`) once. An `output` event is also an
+    output time: the scene records there (`Scene.record`, before acting) with the step's contact reactions."""
+
+    name: str
+    time: float
+    output: bool = False
+
+
+class Scene:
+    """What a scene gives the loop. `record` is required; the other hooks default to nothing."""
+
+    #: label of the progress bar's headline quantity (`headline_value`)
+    headline = ""
+    #: `after_step` reads the contact reactions of every step (else they are kept for output steps only)
+    reactions_every_step = False
+
+    def before_step(self, t: float, dt: float) -> None:
+        """Prepare the step from `t` over the planned `dt`, s (a load ramped in time)."""
+
+    def after_step(self, t: float, dt: float) -> None:
+        """Measure the step of `dt` just taken, ending at `t`, s."""
+
+    def record(self, t: float, dt: float) -> None:
+        """Write the outputs at output time `t` (the step that reached it took `dt`), s."""
+        raise NotImplementedError
+
+    def at_event(self, event: Event, t: float) -> None:
+        """Act at `event`, reached at `t`, s."""
+
+    def stop_reason(self) -> str | None:
+        """Why the run must stop now, in words for the summary, or None."""
+        return None
+
+    def headline_value(self) -> float:
+        """The progress bar's headline quantity now."""
+        return 0.0
+
+    def state(self) -> dict | None:
+        """What a checkpoint keeps of the scene (rank 0's is written; every rank gets it back as `TimeLoop.scene`
+        on resume); None: the scene is not resumable and no checkpoint is written."""
+        return None
+
+
+def read_resume_checkpoint(comm, case: Case, outdir: Path) -> dict | None:
+    """Rank 0's checkpoint payload of the run in `outdir` (None elsewhere; collective); raises ConfigError on every
+    rank when there is no usable checkpoint for `case`."""
+    error, payload = None, None
+    if comm.rank == 0:
+        try:
+            payload = read_checkpoint(outdir, case_to_toml(case))
+        except ConfigError as exc:
+            error = exc
+    error = comm.bcast(error, root=0)
+    if error is not None:
+        raise error
+    return payload
+
+
+class TimeLoop:
+    """The loop's state (time, steps, the proposed Δt, the next output time, the events passed) and its files.
+
+    Args:
+        case: the resolved case (`[time]` dt and min_dt, `[output]` every, fields and checkpoint_minutes).
+        outdir: the run directory.
+        end: simulated end time, s.
+        control: the Δt controller.
+        approach: the rule clipping the proposal towards the next stop (`clip_to_stop`, ...).
+        checkpoint: rank 0's checkpoint payload to continue from (`read_resume_checkpoint`), or None to start.
+    """
+
+    def __init__(self, case: Case, outdir: Path, end: float, control: TimeControl,
+                 approach: Callable = clip_to_stop, checkpoint: dict | None = None):
+        self.comm = MPI.COMM_WORLD
+        self.clock = time.perf_counter()
+        self.case, self.outdir, self.end, self.control, self.approach = case, Path(outdir), end, control, approach
+        comm = self.comm
+        self.resumed = comm.bcast(checkpoint is not None, root=0)
+        saved = comm.bcast({key: checkpoint[key] for key in ("loop", "scene")} if self.resumed and comm.rank == 0
+                           else None, root=0)
+        self.books = checkpoint["books"] if self.resumed and comm.rank == 0 else None
+        self.snapshots = checkpoint["fields"] if self.resumed and comm.rank == 0 else None
+        loop = saved["loop"] if self.resumed else {
+            "time_s": 0.0, "steps": 0, "proposed_dt_s": case.time.dt, "next_output_s": case.output.every,
+            "events_passed": [], "wall_time_s": 0.0, "resumed_from_s": []}
+        self.t, self.steps = loop["time_s"], loop["steps"]
+        self.proposed, self.next_output = loop["proposed_dt_s"], loop["next_output_s"]
+        self.passed = set(loop["events_passed"])
+        self.earlier_wall_time = loop["wall_time_s"]
+        self.resumed_from = loop["resumed_from_s"] + ([self.t] if self.resumed else [])
+        #: the scene's `state` at the checkpoint (every rank), or None when starting
+        self.scene = saved["scene"] if self.resumed else None
+        self.fields: FieldWriter | None = None
+        self.tables: list[TableWriter] = []
+
+    # ------------------------------------------------------------------------------------------- files
+    def table(self, name: str, columns: list[str]) -> TableWriter:
+        """The CSV table `name` of the run directory; a resumed run's keeps the rows up to the checkpoint."""
+        table = TableWriter(self.comm, self.outdir / name, columns, self.resumed_from[-1] if self.resumed else None)
+        self.tables.append(table)
+        return table
+
+    def field_writer(self) -> FieldWriter | None:
+        """The VTK field series (None when `[output] fields` is off); a resumed run drops the snapshots written
+        after the checkpoint and continues the series as a new segment."""
+        if not self.case.output.fields:
+            return None
+        if self.resumed and self.comm.rank == 0:
+            remove_snapshots_except(self.outdir, self.snapshots)
+        self.comm.Barrier()
+        self.fields = FieldWriter(self.comm, self.outdir, self.snapshots, len(self.resumed_from))
+        return self.fields
+
+    def resumed_domain(self, build_step: Callable, settings, axisymmetric: bool = False) -> PfemDomain:
+        """The domain at the checkpoint (collective)."""
+        return PfemDomain.resume(self.comm, self.books, build_step, settings, axisymmetric=axisymmetric)
+
+    def wall_time(self) -> float:
+        """Wall-clock seconds of the run so far, the interrupted segments' included."""
+        return self.earlier_wall_time + time.perf_counter() - self.clock
+
+    def close(self) -> None:
+        if self.fields:
+            self.fields.close()
+        for table in self.tables:
+            table.close()
+
+    # ------------------------------------------------------------------------------------------- the loop
+    def at_end(self, t: float) -> bool:
+        """Has time `t` (s) reached the end?"""
+        return t >= self.end * (1.0 - END_ARRIVAL)
+
+    def run(self, domain: PfemDomain, scene: Scene, events: tuple[Event, ...] = ()) -> str | None:
+        """Step `domain` from the loop's time to the end (closing the files whatever happens); returns the scene's
+        stop reason, or None when the end was reached."""
+        case = self.case
+        interval = 60.0 * case.output.checkpoint_minutes if scene.state() is not None else 0.0
+        last_checkpoint = time.perf_counter()
+        try:
+            with Progress(self.comm, self.end, headline=scene.headline) as progress:
+                while not self.at_end(self.t):
+                    t = self.t
+                    ahead = [e for e in events if t < e.time]
+                    stop = min([self.next_output, self.end] + [e.time for e in ahead])
+                    clipped = self.approach(self.proposed, t, stop, self.end, case.time.min_dt)
+                    reaching = [e for e in events if e.name not in self.passed and reached(t + clipped, e.time)]
+                    output_step = reached(t + clipped, min(self.next_output, self.end)) or \
+                        any(e.output for e in reaching)
+                    scene.before_step(t, clipped)
+                    dt = advance(domain.step, clipped, self.control, t,
+                                 store_reactions=output_step or scene.reactions_every_step)
+                    self.t, self.steps = t + dt, self.steps + 1
+                    domain.step_taken()
+                    reason = self._outputs(scene, [e for e in reaching if reached(self.t, e.time)], dt)
+                    if reason is not None:
+                        return reason
+                    remeshed = domain.due()
+                    if remeshed:
+                        domain.remesh()
+                    progress.update(self.t, dt, domain.step.node_count(), scene.headline_value())
+                    reason = scene.stop_reason()
+                    if reason is not None:
+                        return reason
+                    self.proposed = self.control.next_dt(domain.step, dt if dt < clipped else self.proposed)
+                    if remeshed and interval > 0 and time.perf_counter() - last_checkpoint >= interval:
+                        self._save(domain, scene)
+                        last_checkpoint = time.perf_counter()
+            return None
+        finally:
+            self.close()
+
+    def _outputs(self, scene: Scene, arrived: list[Event], dt: float) -> str | None:
+        """The scene's measurements, outputs and events after the step of `dt` ending at `self.t`; its stop reason."""
+        t = self.t
+        scene.after_step(t, dt)
+        if any(e.output for e in arrived) or reached(t, self.next_output) or self.at_end(t):
+            scene.record(t, dt)
+        for event in arrived:
+            self.passed.add(event.name)
+            scene.at_event(event, t)
+        if reached(t, self.next_output):
+            self.next_output += self.case.output.every
+        return scene.stop_reason()
+
+    def _save(self, domain: PfemDomain, scene: Scene) -> None:
+        """Checkpoint the run right after a remesh (collective)."""
+        books = domain.books()
+        scene_state = scene.state()
+        loop = {"time_s": self.t, "steps": self.steps, "proposed_dt_s": self.proposed,
+                "next_output_s": self.next_output, "events_passed": sorted(self.passed),
+                "resumed_from_s": self.resumed_from, "wall_time_s": self.wall_time()}
+        write_checkpoint(self.comm, self.outdir, case_to_toml(self.case),
+                         {"books": books, "loop": loop, "scene": scene_state,
+                          "fields": self.fields.snapshots if self.fields else {}} if self.comm.rank == 0 else None)
