@@ -37,10 +37,13 @@ horizontal equilibrium at rest makes the last two equal; in axisymmetry the floo
 radial forces that the hoop stress balances, so the two are unrelated.
 
 Measured with `cases/column.toml` (0.2 m × 0.2 m sand, b1 = 0.75, μ = 0.5, h = L0/20, Impl-Ex, max_dt
-1e-3 s): at rest at t = 0.84 s after 842 steps and 168 remeshes, 16 s serially; (L∞ − L0)/L0 = 1.457
-(implicit scheme 1.451, and 1.474 at h = L0/30), H∞/H0 = 0.88, volume −0.25 % (the material term of the
-ledger; the remeshes add 2e-15), floor normal force = weight to 2e-8, floor friction = wall thrust
-(109 N/m) to 1e-6; the same numbers to 1e-13 under `mpirun -n 2`.
+1e-3 s): at rest at t = 0.84 s after 842 steps and 168 remeshes, 16 s serially; (L∞ − L0)/L0 = 1.445,
+H∞/H0 = 0.88, floor normal force = weight to 1e-8, floor friction = wall thrust (107 N/m) to 1e-6. Before the
+steps towards the output times were halved instead of ending in a sliver (`scenes.loop`), which changed only the
+first steps of the ramp-up from Δt = 5e-4 s, it was 1.457 (1.461 with outputs every 0.025 s, now 1.437): the
+runout's spread under a change of the first steps is ~1 %. Measured with the sliver steps: the implicit scheme
+1.451, 1.474 at h = L0/30, volume −0.25 % (the material term of the ledger; the remeshes add 2e-15), the same
+numbers to 1e-13 under `mpirun -n 2`.
 
 Empirical runout for comparison (in the summary): quasi-2D collapses (Lube et al. 2005, Lajeunesse
 et al. 2005) give (L∞ − L0)/L0 ≈ 1.2 a … 1.6 a for an aspect ratio a = H0/L0 below ~1.8;
@@ -64,7 +67,7 @@ from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
 from dolfinx_pfem.scenes.common import step_builder
-from dolfinx_pfem.scenes.loop import Scene, TimeLoop, clip_to_stop_within_end, time_control
+from dolfinx_pfem.scenes.loop import Scene, TimeLoop, time_control
 from dolfinx_pfem.solver import DirichletCondition
 from dolfinx_pfem.tools import Plane, ToolSet
 
@@ -131,7 +134,7 @@ def run(case: Case, outdir: Path) -> dict:
     if comm.rank == 0:
         outdir.mkdir(parents=True, exist_ok=True)
     comm.Barrier()
-    loop = TimeLoop(case, outdir, case.time.end, time_control(case), approach=clip_to_stop_within_end)
+    loop = TimeLoop(case, outdir, case.time.end, time_control(case))
     notes = not_modelled(case)
     if comm.rank == 0:
         for note in notes:

@@ -3,9 +3,11 @@
 A scene supplies its tools, domain and measurements as a `Scene` (what it records at an output time, does at
 an event, measures after every step, and when it must stop); `TimeLoop.run` owns the rest, step by step:
 
-1. the step taken is the controller's proposal (`solver.TimeControl.next_dt`) clipped towards the next stop,
-   the nearest of the next output time (every `[output] every` s), the end and the `Event` times not yet passed,
-   by the scene's `approach` rule; a failed step is halved (`solver.advance`);
+1. the step taken is the controller's proposal (`solver.TimeControl.next_dt`) or less, towards the next stop:
+   the nearest of the next output time (every `[output] every` s), the end and the `Event` times not yet passed.
+   `solver.step_towards` takes the rest to the stop when it fits and half of it when it is less than two
+   proposals, so no step falls far below the proposal (tests/test_loop.py); a failed step is halved
+   (`solver.advance`);
 2. the scene measures the step, then records its outputs when the step reached an output time, an output event
    or the end (once, however many of them it reached), then acts at the events it reached;
 3. the domain remeshes when due; a checkpoint is written right after a remesh every `[output]
@@ -51,22 +53,6 @@ def time_control(case: Case, max_dt: float | None = None) -> TimeControl:
 def reached(t: float, stop: float) -> bool:
     """Has time `t` (s) reached `stop` (s), up to the round-off of landing there (`ARRIVAL`)?"""
     return t >= stop * (1.0 - ARRIVAL)
-
-
-def clip_to_stop(proposed: float, t: float, stop: float, end: float, min_dt: float) -> float:
-    """The proposal, or the rest to the next `stop` when shorter, never below `min_dt` (s)."""
-    return min(proposed, max(stop - t, min_dt))
-
-
-def clip_to_stop_within_end(proposed: float, t: float, stop: float, end: float, min_dt: float) -> float:
-    """`clip_to_stop`, and never past the `end` (s): the last step may be shorter than `min_dt`."""
-    return min(proposed, end - t, max(stop - t, min_dt))
-
-
-def halve_towards_stop(proposed: float, t: float, stop: float, end: float, min_dt: float) -> float:
-    """`solver.step_towards`: the rest to the next `stop` when it fits, half of it when it is less than two
-    proposals (no sliver of a step), else the proposal (s)."""
-    return step_towards(proposed, t, stop, min_dt)
 
 
 @dataclass(frozen=True)
@@ -137,15 +123,13 @@ class TimeLoop:
         outdir: the run directory.
         end: simulated end time, s.
         control: the Δt controller.
-        approach: the rule clipping the proposal towards the next stop (`clip_to_stop`, ...).
         checkpoint: rank 0's checkpoint payload to continue from (`read_resume_checkpoint`), or None to start.
     """
 
-    def __init__(self, case: Case, outdir: Path, end: float, control: TimeControl,
-                 approach: Callable = clip_to_stop, checkpoint: dict | None = None):
+    def __init__(self, case: Case, outdir: Path, end: float, control: TimeControl, checkpoint: dict | None = None):
         self.comm = MPI.COMM_WORLD
         self.clock = time.perf_counter()
-        self.case, self.outdir, self.end, self.control, self.approach = case, Path(outdir), end, control, approach
+        self.case, self.outdir, self.end, self.control = case, Path(outdir), end, control
         comm = self.comm
         self.resumed = comm.bcast(checkpoint is not None, root=0)
         saved = comm.bcast({key: checkpoint[key] for key in ("loop", "scene")} if self.resumed and comm.rank == 0
@@ -214,7 +198,7 @@ class TimeLoop:
                     t = self.t
                     ahead = [e for e in events if t < e.time]
                     stop = min([self.next_output, self.end] + [e.time for e in ahead])
-                    clipped = self.approach(self.proposed, t, stop, self.end, case.time.min_dt)
+                    clipped = step_towards(self.proposed, t, stop, case.time.min_dt)
                     reaching = [e for e in events if e.name not in self.passed and reached(t + clipped, e.time)]
                     output_step = reached(t + clipped, min(self.next_output, self.end)) or \
                         any(e.output for e in reaching)

@@ -49,7 +49,7 @@ from dolfinx_pfem.particle_state import gather_state
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
 from dolfinx_pfem.scenes import mill_report
 from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
-from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, halve_towards_stop, time_control
+from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
 from dolfinx_pfem.rods import RodSystem
 from dolfinx_pfem.tools import Disk, ToolSet, critical_speed, mill_tools
 
@@ -128,8 +128,7 @@ def run(case: Case, outdir: Path) -> dict:
     comm = MPI.COMM_WORLD
     mill = case.mill
     plan = schedule(case)
-    loop = TimeLoop(case, outdir, plan["end_s"], time_control(case, largest_step(case, plan)),
-                    approach=halve_towards_stop)
+    loop = TimeLoop(case, outdir, plan["end_s"], time_control(case, largest_step(case, plan)))
     tools = mill_tools(mill.diameter, mill.lifters, mill.lifter_diameter, plan["omega_rad_s"], mill.ramp_time,
                        mill.wall_friction, phase=LIFTER_PHASE, fillet=LIFTER_FILLET * mill.lifter_diameter)
     drum = tools[0]

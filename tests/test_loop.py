@@ -1,0 +1,135 @@
+"""The scenes' time loop on a stand-in step (no mesh): the steps towards the stops, the outputs, events and stops.
+
+`TimeLoop` only asks its domain's step to solve and commit a Δt, so a step that always succeeds (or fails on
+demand) shows exactly which steps the loop takes and when it calls the scene.
+"""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from dolfinx_pfem.config import load_case
+from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
+
+pytestmark = pytest.mark.serial
+
+
+class StandInStep:
+    """Solves any Δt except those listed in `fails` (once each); keeps the Δt of every committed step and whether
+    its reactions were stored. One resting triangle of unit size: the adaptive controller's travel limit never
+    binds, so it proposes 1.25 times the last accepted Δt, up to max_dt."""
+
+    comm = MPI.COMM_SELF
+    cell_nodes = np.array([[0, 1, 2]])
+
+    def __init__(self, fails=()):
+        self.fails, self.planned, self.committed, self.reactions = list(fails), [], [], []
+
+    def nodal_velocity(self):
+        return np.zeros((3, 2))
+
+    def cell_size(self):
+        return np.ones(1)
+
+    def solve(self, dt):
+        self.planned.append(dt)
+        if self.fails and dt == pytest.approx(self.fails[0]):
+            self.fails.pop(0)
+            return SimpleNamespace(ok=False, reason="stand-in failure")
+        return SimpleNamespace(ok=True, reason="")
+
+    def commit(self, store_reactions=False):
+        self.committed.append(self.planned[-1])
+        self.reactions.append(store_reactions)
+
+    def node_count(self):
+        return 0
+
+
+class StandInDomain:
+    def __init__(self, step, remesh_every=0):
+        self.step, self.every, self.since, self.remeshes = step, remesh_every, 0, 0
+
+    def step_taken(self):
+        self.since += 1
+
+    def due(self):
+        return bool(self.every) and self.since >= self.every
+
+    def remesh(self):
+        self.since, self.remeshes = 0, self.remeshes + 1
+
+
+class Recorder(Scene):
+    """Keeps the times of its outputs and events; stops once `stop_after` outputs are recorded."""
+
+    def __init__(self, stop_after=None):
+        self.outputs, self.events, self.stop_after = [], [], stop_after
+
+    def record(self, t, dt):
+        self.outputs.append(t)
+
+    def at_event(self, event, t):
+        self.events.append((event.name, t))
+
+    def stop_reason(self):
+        if self.stop_after is not None and len(self.outputs) >= self.stop_after:
+            return f"{self.stop_after} outputs"
+        return None
+
+
+def _loop(tmp_path, end, dt=3e-3, every=0.01, adaptive=False, max_dt=None):
+    case = load_case("column", [f"time.dt={dt}", f"time.max_dt={max_dt or dt}",
+                                f"time.adaptive={str(adaptive).lower()}", f"output.every={every}",
+                                "output.fields=false"])
+    return TimeLoop(case, tmp_path, end, time_control(case))
+
+
+def test_no_sliver_step_towards_the_output_times(tmp_path):
+    """Δt 3 ms, outputs every 10 ms: 3, 3, then the 4 ms left halved to 2 + 2 (not 3 + 1), in every interval; each
+    output time is reached, recorded once, with the reactions of its step kept."""
+    loop = _loop(tmp_path, end=0.03)
+    step = StandInStep()
+    scene = Recorder()
+    assert loop.run(StandInDomain(step), scene) is None
+    assert step.committed == pytest.approx([3e-3, 3e-3, 2e-3, 2e-3] * 3)
+    assert scene.outputs == pytest.approx([0.01, 0.02, 0.03], abs=1e-15)
+    assert step.reactions == [False, False, False, True] * 3
+    assert (loop.steps, loop.t) == (12, pytest.approx(0.03, abs=1e-15))
+
+
+def test_an_output_event_is_recorded_once_and_a_plain_event_is_a_stop(tmp_path):
+    """A gate opening at an output time (15 ms, every 5 ms) is recorded once and acted on after the record; a kink
+    at 7 ms between output times is landed on, acted on, and not recorded."""
+    loop = _loop(tmp_path, end=0.02, every=5e-3)
+    step = StandInStep()
+    scene = Recorder()
+    loop.run(StandInDomain(step), scene, events=(Event("gate opens", 0.015, output=True), Event("kink", 0.007)))
+    assert scene.outputs == pytest.approx([0.005, 0.01, 0.015, 0.02], abs=1e-15)
+    assert [name for name, _ in scene.events] == ["kink", "gate opens"]
+    assert [t for _, t in scene.events] == pytest.approx([0.007, 0.015], abs=1e-15)
+    times = [sum(step.committed[:k + 1]) for k in range(len(step.committed))]
+    assert any(t == pytest.approx(0.007, abs=1e-15) for t in times)
+
+
+def test_a_failed_step_is_halved_and_the_next_proposal_follows_it(tmp_path):
+    """The first 3 ms step fails: 1.5 ms is taken and the controller grows the next from it (×1.25: 1.875 ms,
+    2.344 ms), not from the 3 ms proposal. The 4.281 ms left to the output at 10 ms are taken as two halves, which
+    clip the step taken but not the proposal: it grows on from 2.930 ms to 4.578 ms after the output."""
+    loop = _loop(tmp_path, end=0.02, adaptive=True, max_dt=0.01)
+    step = StandInStep(fails=[3e-3])
+    loop.run(StandInDomain(step), Recorder())
+    assert step.committed[:6] == pytest.approx([1.5e-3, 1.875e-3, 2.34375e-3, 2.140625e-3, 2.140625e-3,
+                                                4.57763671875e-3])
+    assert sum(step.committed) == pytest.approx(0.02, abs=1e-15)
+
+
+def test_the_scene_stops_the_run_and_the_domain_remeshes_when_due(tmp_path):
+    """A stop reason after the second output ends the run there; the domain remeshed every 2 steps until then."""
+    loop = _loop(tmp_path, end=1.0)
+    domain = StandInDomain(StandInStep(), remesh_every=2)
+    assert loop.run(domain, Recorder(stop_after=2)) == "2 outputs"
+    assert loop.t == pytest.approx(0.02, abs=1e-15)
+    assert (loop.steps, domain.remeshes) == (8, 3)
