@@ -52,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output directory (default: results/<case name>)")
     _add_set(p)
 
-    p = sub.add_parser("resume", help="continue an interrupted silo run from its checkpoint",
+    p = sub.add_parser("resume", help="continue an interrupted run from its checkpoint",
                        description="Continue the run in DIR from DIR/checkpoint.pkl (written at a remesh every "
                                    "[output] checkpoint_minutes) with DIR/case.toml, on any number of ranks; the "
                                    "run's tables continue from the checkpoint's time and its figures and summary are "

@@ -232,8 +232,8 @@ class OutputConfig:
     fields: bool = param(True, doc="write VTK field snapshots")
     figures: bool = param(True, doc="write PNG figures")
     checkpoint_minutes: float = param(30.0, unit="min", ge=0,
-                                      doc="wall-clock time between checkpoints, written at a remesh (silo; "
-                                          "`dolfinx-pfem resume DIR` continues from the last; 0: none)")
+                                      doc="wall-clock time between checkpoints, written at a remesh "
+                                          "(`dolfinx-pfem resume DIR` continues from the last; 0: none)")
 
 
 @dataclass(frozen=True)
@@ -339,9 +339,7 @@ _DEFAULT_MODEL = {"silo": "axisymmetric", "column": "plane_strain", "mill": "pla
 _NOT_READ_BY_SCENE = {
     "mill": (("time", "end", "its length is [mill] ramp_time plus [mill] revolutions at the full speed"),
              ("output", "markers", "the mill has no marker layers"),
-             ("output", "marker_heights", "the mill has no marker layers"),
-             ("output", "checkpoint_minutes", "only the silo writes checkpoints")),
-    "column": (("output", "checkpoint_minutes", "only the silo writes checkpoints"),),
+             ("output", "marker_heights", "the mill has no marker layers")),
 }
 
 

@@ -289,7 +289,7 @@ def test_failure_on_one_rank_ends_the_parallel_job(tmp_path, case_file, error):
 
 def test_resume_needs_a_run_directory_with_a_checkpoint(tmp_path, case_file):
     """`resume DIR` refuses, with exit 2 and one line naming what is missing, a directory without case.toml, a silo
-    run without a checkpoint (finished, or stopped before its first), a corrupt checkpoint, and a mill run."""
+    or mill run without a checkpoint (finished, or stopped before its first), and a corrupt checkpoint."""
     missing = run_cli("resume", tmp_path / "nothing", cwd=tmp_path)
     assert missing.returncode == 2 and "no case.toml" in missing.stderr
     silo = tmp_path / "silo"
@@ -304,4 +304,4 @@ def test_resume_needs_a_run_directory_with_a_checkpoint(tmp_path, case_file):
     mill.mkdir()
     (mill / "case.toml").write_text(MILL)
     refused = run_cli("resume", mill, cwd=tmp_path)
-    assert refused.returncode == 2 and "writes no checkpoints" in refused.stderr
+    assert refused.returncode == 2 and "no checkpoint" in refused.stderr and "Traceback" not in refused.stderr

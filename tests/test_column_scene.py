@@ -121,3 +121,15 @@ def test_cli_run_writes_the_run_directory(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scene"] == "column" and summary["steps"] > 0
     assert "width = 0.1" in (out / "case.toml").read_text()
+
+
+@pytest.mark.serial
+def test_interrupted_collapse_resumes_to_the_same_rest(resumed_against_reference):
+    """The tiny collapse checkpointed once at a remesh after 0.1 s, interrupted at 0.25 s and resumed: it comes to
+    rest at the uninterrupted run's time with its summary, time series and outlines to the last digit (one process
+    is deterministic), so the rest test's peak and the records so far came back from the checkpoint."""
+    reference, summary, resumed_at, differences = resumed_against_reference(
+        "column", TINY + ["time.end=1.0", "output.fields=false"], checkpoint_after=0.1, interrupt_after=0.25)
+    assert summary["resumed_from_s"] == [resumed_at] and 0.1 < resumed_at < 0.25
+    assert summary["at_rest"] and summary["time_s"] == reference["time_s"]
+    assert differences == []

@@ -208,3 +208,19 @@ def test_tiny_mill_with_rods(shared_tmp):
         assert table.size == 3 * len(np.unique(table["time_s"]))
         last = table[table["time_s"] == table["time_s"].max()]
         assert last["x_m"].mean() > 0.0
+
+
+@pytest.mark.serial
+def test_interrupted_mill_with_rods_resumes_to_the_same_results(resumed_against_reference):
+    """The tiny mill with its three rods over a 0.1 s ramp and 0.05 of a revolution (to 0.208 s), checkpointed once
+    at a remesh after 0.05 s, interrupted at 0.13 s (past the end of the ramp) and resumed: its summary, torque
+    table and rods' table are the uninterrupted run's to the last digit (one process is deterministic), so the
+    open output interval's sums, the rods' motion and deepest penetration, the passed events and the snapshots of
+    the figures came back from the checkpoint; the finished run leaves no checkpoint."""
+    overrides = [*TINY, f"mill.rods={ROD_FAMILIES}", "mill.ramp_time=0.1", "mill.revolutions=0.05",
+                 "output.fields=false"]
+    reference, summary, resumed_at, differences = resumed_against_reference(
+        "mill", overrides, checkpoint_after=0.05, interrupt_after=0.13)
+    assert summary["resumed_from_s"] == [resumed_at] and 0.05 < resumed_at < 0.1
+    assert summary["steps"] == reference["steps"] and len(summary["figures"]) == 3
+    assert differences == []

@@ -1,16 +1,10 @@
 """benchmarks/same_results.py: two run directories are the same results only to the last written digit, wall-clock
 fields aside."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "same_results.py"
-spec = importlib.util.spec_from_file_location("same_results", SCRIPT)
-same_results = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(same_results)
 
 SUMMARY = {"steps": 12, "time_s": 0.6, "confinement": {"lateral_pressure_ratio": 0.8312}, "figures": ["a.png"],
            "wall_time_s": 3.2, "timings": {"step": {"solve_s": 1.0}}}
@@ -25,7 +19,7 @@ def _run(directory: Path, summary: dict, table: str) -> Path:
 
 
 @pytest.mark.serial
-def test_wall_clock_fields_differ_and_the_runs_are_the_same(tmp_path):
+def test_wall_clock_fields_differ_and_the_runs_are_the_same(tmp_path, same_results):
     before = _run(tmp_path / "before", SUMMARY, TABLE)
     after = _run(tmp_path / "after", {**SUMMARY, "wall_time_s": 9.9, "timings": {}}, TABLE)
     assert same_results.differences(before, after) == []
@@ -33,7 +27,7 @@ def test_wall_clock_fields_differ_and_the_runs_are_the_same(tmp_path):
 
 
 @pytest.mark.serial
-def test_a_last_digit_a_missing_key_or_a_row_is_a_difference(tmp_path):
+def test_a_last_digit_a_missing_key_or_a_row_is_a_difference(tmp_path, same_results):
     before = _run(tmp_path / "before", SUMMARY, TABLE)
     changed = {**SUMMARY, "confinement": {"lateral_pressure_ratio": 0.8313}}
     del changed["steps"]

@@ -188,35 +188,16 @@ def test_tiny_silo_flow_rate_against_beverloo(tmp_path_factory):
     assert summary["mass_flow_rate_kg_s"] == pytest.approx(2300.0 * summary["volume_flow_rate_m3_s"], rel=1e-12)
 
 
-def test_interrupted_discharge_resumes_to_the_same_results(discharge, shared_tmp, monkeypatch):
+def test_interrupted_discharge_resumes_to_the_same_results(discharge, shared_tmp, interrupted_run):
     """The tiny discharge checkpointed once at a remesh after 0.32 s, interrupted at 0.47 s and resumed: the rows
     written after the checkpoint (at 0.4 s) are dropped, and the continued run writes the uninterrupted run's
     tables (every digit written) and results (1e-9: the summaries' reductions may differ in the last bit with the
     memory layout), its field index lists one snapshot per output time, and the finished run leaves no checkpoint."""
-    from dolfinx_pfem import checkpoint, progress
-    from dolfinx_pfem.scenes import loop
+    from dolfinx_pfem import checkpoint
 
     reference_case, reference_dir, reference = discharge
     case = load_case("silo-quick", DISCHARGE + ["output.figures=false", "output.checkpoint_minutes=1e-9"])
-    written = []
-
-    def once_after(comm, outdir, case_text, payload):
-        if not written and comm.bcast(payload["loop"]["time_s"] if comm.rank == 0 else None, root=0) > 0.32:
-            checkpoint.write_checkpoint(comm, outdir, case_text, payload)
-            written.append(True)
-
-    def interrupt_late(self, t, dt, nodes, value):
-        if t > 0.47:
-            raise KeyboardInterrupt
-
-    if MPI.COMM_WORLD.rank == 0:
-        (shared_tmp / "case.toml").write_text(case_to_toml(case))
-    with monkeypatch.context() as patch:
-        patch.setattr(loop, "write_checkpoint", once_after)
-        patch.setattr(progress.Progress, "update", interrupt_late)
-        with pytest.raises(KeyboardInterrupt):
-            scenes.run(case, shared_tmp)
-    assert written and (shared_tmp / checkpoint.NAME).is_file()
+    interrupted_run(case, shared_tmp, checkpoint_after=0.32, interrupt_after=0.47)
     assert silo_report.read_table(shared_tmp / "timeseries.csv")["time_s"][-1] == pytest.approx(0.4)
 
     summary = scenes.resume(load_case(shared_tmp / "case.toml"), shared_tmp)

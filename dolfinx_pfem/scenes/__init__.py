@@ -1,6 +1,6 @@
-"""Scene drivers: each module exposes `run(case, outdir) -> summary dict` and may expose `validate(case)` and
-`resume(case, outdir)` (continue an interrupted run from its checkpoint). Every scene steps through
-`scenes.loop.TimeLoop`, giving it a `scenes.loop.Scene` (its outputs, events, per-step measurements, stops).
+"""Scene drivers: each module exposes `run(case, outdir, checkpoint=None) -> summary dict` and may expose
+`validate(case)`. Every scene steps through `scenes.loop.TimeLoop`, giving it a `scenes.loop.Scene` (its outputs,
+events, per-step measurements, stops), so every scene writes checkpoints and `resume` continues any of them.
 
 The CLI and the tests call the same two functions, so a test on a tiny case exercises exactly
 what a user runs (the scikit-fem pattern).
@@ -37,8 +37,13 @@ def run(case, outdir: Path) -> dict:
 
 
 def resume(case, outdir: Path) -> dict:
-    """Continue the interrupted run in `outdir` (whose case.toml is `case`) from its checkpoint."""
+    """Continue the interrupted run in `outdir` (whose case.toml is `case`) from its checkpoint.
+
+    Raises ConfigError when there is no usable checkpoint for this case (nothing is changed then).
+    """
+    from mpi4py import MPI
+
+    from dolfinx_pfem.scenes.loop import read_resume_checkpoint
+
     driver = _driver(case)
-    if not hasattr(driver, "resume"):
-        raise ConfigError(f"[case] scene = {case.scene!r}: this scene writes no checkpoints to resume from")
-    return driver.resume(case, Path(outdir))
+    return driver.run(case, Path(outdir), checkpoint=read_resume_checkpoint(MPI.COMM_WORLD, case, Path(outdir)))

@@ -126,15 +126,18 @@ def floor_tools(friction: float) -> ToolSet:
     return ToolSet([Plane((0.0, 0.0), (0.0, 1.0), name="floor", friction=friction)])
 
 
-def run(case: Case, outdir: Path) -> dict:
-    """Simulate the collapse and write the run directory; returns the summary."""
+def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
+    """Simulate the collapse and write the run directory; returns the summary.
+
+    With `checkpoint` (rank 0's payload, `scenes.resume`), continue from it instead of starting.
+    """
     comm = MPI.COMM_WORLD
     validate(case)
     outdir = Path(outdir)
     if comm.rank == 0:
         outdir.mkdir(parents=True, exist_ok=True)
     comm.Barrier()
-    loop = TimeLoop(case, outdir, case.time.end, time_control(case))
+    loop = TimeLoop(case, outdir, case.time.end, time_control(case), checkpoint=checkpoint)
     notes = not_modelled(case)
     if comm.rank == 0:
         for note in notes:
@@ -142,9 +145,13 @@ def run(case: Case, outdir: Path) -> dict:
 
     tools = floor_tools(case.column.floor_friction)
     build_step = step_builder(case, [DirichletCondition(initial.AXIS, 0)], tools)
-    particles = initial.column(case.column.width, case.column.height, case.mesh.size, comm=comm)
     settings = RemeshSettings.from_case(case.mesh, target_size=case.mesh.size)
-    domain = PfemDomain(comm, particles, build_step, settings, axisymmetric=case.model == "axisymmetric")
+    axisymmetric = case.model == "axisymmetric"
+    if loop.resumed:
+        domain = loop.resumed_domain(build_step, settings, axisymmetric=axisymmetric)
+    else:
+        particles = initial.column(case.column.width, case.column.height, case.mesh.size, comm=comm)
+        domain = PfemDomain(comm, particles, build_step, settings, axisymmetric=axisymmetric)
     scene = Collapse(case, domain, loop)
     failure = None
     try:
@@ -157,11 +164,14 @@ def run(case: Case, outdir: Path) -> dict:
                                stopped_because)
     summary["not_modelled"] = notes
     summary["wall_time_s"] = loop.wall_time()
+    summary["resumed_from_s"] = loop.resumed_from
     summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     summary["figures"] = figures(outdir, case, domain, scene.history, scene.outlines, summary) \
         if case.output.figures and scene.history else []
     write_summary(comm, outdir / "summary.json", summary)
+    if failure is None:
+        loop.finish()
     domain.step.destroy()
     if failure is not None:
         raise failure
@@ -177,16 +187,21 @@ class Collapse(Scene):
     def __init__(self, case: Case, domain: PfemDomain, loop: TimeLoop):
         self.case, self.domain, self.loop, self.comm = case, domain, loop, domain.comm
         self.window = rest_window(case)
-        self.initial_nodes = domain.step.node_count()
         self.fields = loop.field_writer()
         self.series = loop.table("timeseries.csv", TIMESERIES_COLUMNS)
         self.outline_table = loop.table("outlines.csv", OUTLINE_COLUMNS)
+        self.reason = None
+        saved = loop.scene
+        if saved is not None:
+            self.history, self.rest, self.initial_nodes = saved["history"], saved["rest"], saved["initial_nodes"]
+            self.outlines = saved["outlines"] if self.comm.rank == 0 else []
+            return
+        self.initial_nodes = domain.step.node_count()
         self.history: list[dict] = []
         self.outlines = [(0.0, _outline(domain))]          # rank 0: (t, segments (m, 2, 2)); None elsewhere
         if self.fields:
             self.fields.write(domain.step, 0.0)            # the column as placed
         self.rest = {"peak": 0.0, "peak_time": 0.0, "below_since": None}
-        self.reason = None
 
     def record(self, t: float, dt: float) -> None:
         step, comm = self.domain.step, self.comm
@@ -235,6 +250,11 @@ class Collapse(Scene):
     def headline_value(self) -> float:
         width = self.case.column.width
         return (self.history[-1]["front_m"] - width) / width if self.history else 0.0
+
+    def state(self) -> dict:
+        """The records and outlines so far and the rest test's state."""
+        return {"history": self.history, "outlines": self.outlines, "rest": self.rest,
+                "initial_nodes": self.initial_nodes}
 
 
 # ------------------------------------------------------------------------------------------------ diagnostics

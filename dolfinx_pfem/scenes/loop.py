@@ -28,7 +28,7 @@ from typing import Callable
 
 from mpi4py import MPI
 
-from dolfinx_pfem.checkpoint import read_checkpoint, write_checkpoint
+from dolfinx_pfem.checkpoint import read_checkpoint, remove_checkpoint, write_checkpoint
 from dolfinx_pfem.config import Case, case_to_toml
 from dolfinx_pfem.errors import ConfigError
 from dolfinx_pfem.io import FieldWriter, TableWriter, remove_snapshots_except
@@ -66,7 +66,7 @@ class Event:
 
 
 class Scene:
-    """What a scene gives the loop. `record` is required; the other hooks default to nothing."""
+    """What a scene gives the loop. `record` and `state` are required; the other hooks default to nothing."""
 
     #: label of the progress bar's headline quantity (`headline_value`)
     headline = ""
@@ -94,10 +94,10 @@ class Scene:
         """The progress bar's headline quantity now."""
         return 0.0
 
-    def state(self) -> dict | None:
-        """What a checkpoint keeps of the scene (rank 0's is written; every rank gets it back as `TimeLoop.scene`
-        on resume); None: the scene is not resumable and no checkpoint is written."""
-        return None
+    def state(self) -> dict:
+        """What a checkpoint keeps of the scene: rank 0's is written, and every rank gets it back as `TimeLoop.scene`
+        on resume."""
+        raise NotImplementedError
 
 
 def read_resume_checkpoint(comm, case: Case, outdir: Path) -> dict | None:
@@ -175,6 +175,10 @@ class TimeLoop:
         """Wall-clock seconds of the run so far, the interrupted segments' included."""
         return self.earlier_wall_time + time.perf_counter() - self.clock
 
+    def finish(self) -> None:
+        """The run is complete, its summary written: remove its checkpoint (collective)."""
+        remove_checkpoint(self.comm, self.outdir)
+
     def close(self) -> None:
         if self.fields:
             self.fields.close()
@@ -190,7 +194,7 @@ class TimeLoop:
         """Step `domain` from the loop's time to the end (closing the files whatever happens); returns the scene's
         stop reason, or None when the end was reached."""
         case = self.case
-        interval = 60.0 * case.output.checkpoint_minutes if scene.state() is not None else 0.0
+        interval = 60.0 * case.output.checkpoint_minutes
         last_checkpoint = time.perf_counter()
         try:
             with Progress(self.comm, self.end, headline=scene.headline) as progress:

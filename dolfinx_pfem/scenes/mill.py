@@ -68,6 +68,8 @@ ROD_CLEARANCE = 0.5
 """Gap the rods' collisions keep between rods and from the drum, in element sizes (`rods.RodSystem.clearance`)."""
 FIELDS_EVERY = 10
 """VTK fields are written at every this many output times."""
+ROD_EXTREMES = ("wall_penetration", "wall_penetration_rel", "overlap")
+"""The rods' deepest penetration and overlap so far (`rods.RodSystem`), kept by a checkpoint."""
 
 
 def validate(case: Case) -> None:
@@ -122,33 +124,42 @@ def largest_step(case: Case, plan: dict) -> float:
     return min(case.time.max_dt, case.mill.step_angle / plan["omega_rad_s"])
 
 
-def run(case: Case, outdir: Path) -> dict:
-    """Turn the drum from rest through the ramp and the full-speed revolutions; returns the summary."""
+def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
+    """Turn the drum from rest through the ramp and the full-speed revolutions; returns the summary.
+
+    With `checkpoint` (rank 0's payload, `scenes.resume`), continue from it instead of starting.
+    """
     validate(case)
     comm = MPI.COMM_WORLD
     mill = case.mill
     plan = schedule(case)
-    loop = TimeLoop(case, outdir, plan["end_s"], time_control(case, largest_step(case, plan)))
-    tools = mill_tools(mill.diameter, mill.lifters, mill.lifter_diameter, plan["omega_rad_s"], mill.ramp_time,
-                       mill.wall_friction, phase=LIFTER_PHASE, fillet=LIFTER_FILLET * mill.lifter_diameter)
-    drum = tools[0]
+    loop = TimeLoop(case, outdir, plan["end_s"], time_control(case, largest_step(case, plan)), checkpoint=checkpoint)
+    drum = mill_tools(mill.diameter, mill.lifters, mill.lifter_diameter, plan["omega_rad_s"], mill.ramp_time,
+                      mill.wall_friction, phase=LIFTER_PHASE, fillet=LIFTER_FILLET * mill.lifter_diameter)[0]
     rod_radii, rod_densities = rod_charge(case)
-    particles, level, centres = initial.mill_charge(0.5 * mill.diameter, mill.filling, mill.lifters,
-                                                    mill.lifter_diameter, case.mesh.size, phase=LIFTER_PHASE,
-                                                    surface=drum.evaluate, rods=rod_radii, comm=comm)
+    if loop.resumed:
+        particles, level = None, loop.scene["rest_level_m"]
+        centres = [state.position for state in loop.scene["rod_states"]]
+    else:
+        particles, level, centres = initial.mill_charge(0.5 * mill.diameter, mill.filling, mill.lifters,
+                                                        mill.lifter_diameter, case.mesh.size, phase=LIFTER_PHASE,
+                                                        surface=drum.evaluate, rods=rod_radii, comm=comm)
+        centres = comm.bcast(centres, root=0)
     rods = [Disk(centre, r, density=rho, name=f"rod{k + 1}", friction=mill.wall_friction)
-            for k, (centre, r, rho) in enumerate(zip(comm.bcast(centres, root=0), rod_radii, rod_densities))]
+            for k, (centre, r, rho) in enumerate(zip(centres, rod_radii, rod_densities))]
+    for rod, state in zip(rods, loop.scene["rod_states"] if loop.resumed else []):
+        rod.set_state(state)
     tools = ToolSet([drum, *rods])
     system = RodSystem(rods, list(range(1, len(rods) + 1)), drum, case.gravity,
                        clearance=ROD_CLEARANCE * case.mesh.size) if rods else None
     build = step_builder(case, [], tools, rods=system)
-    domain = PfemDomain(comm, particles, build, RemeshSettings.from_case(
-        case.mesh, case.mesh.size, obstacles=[partial(inside_tools, tools)]))
-    scene = TumblingCharge(case, domain, tools, system, loop)
+    settings = RemeshSettings.from_case(case.mesh, case.mesh.size, obstacles=[partial(inside_tools, tools)])
+    domain = loop.resumed_domain(build, settings) if loop.resumed else PfemDomain(comm, particles, build, settings)
+    scene = TumblingCharge(case, domain, tools, system, level, loop)
     # The snapshots of the figures: at rest, at the end of the ramp and at the end.
     events = ([Event("ramp end", mill.ramp_time)] if mill.ramp_time > 0 else []) + [Event("end", plan["end_s"])]
     loop.run(domain, scene, tuple(events))
-    return finish(case, outdir, loop, domain, scene, plan, level)
+    return finish(case, outdir, loop, domain, scene, plan)
 
 
 class TumblingCharge(Scene):
@@ -158,18 +169,27 @@ class TumblingCharge(Scene):
     headline = "torque N·m"
     reactions_every_step = True
 
-    def __init__(self, case: Case, domain: PfemDomain, tools: ToolSet, system: RodSystem | None, loop: TimeLoop):
-        self.case, self.domain, self.tools, self.system = case, domain, tools, system
+    def __init__(self, case: Case, domain: PfemDomain, tools: ToolSet, system: RodSystem | None, rest_level: float,
+                 loop: TimeLoop):
+        self.case, self.domain, self.tools, self.system, self.rest_level = case, domain, tools, system, rest_level
         self.drum, self.rods = tools[0], list(tools)[1:]
         self.depth = case.mill.depth
         self.mass = case.material.density * domain.ledger.initial * self.depth
         self.rods_mass = sum(rod.mass for rod in self.rods) * self.depth
-        self.rest_centroid = (self.mass * charge_centroid(domain.step) + self.depth * sum(
-            (rod.mass * rod.centre(0.0) for rod in self.rods), np.zeros(2))) / (self.mass + self.rods_mass)
         self.fields = loop.field_writer()
         self.series = loop.table("timeseries.csv", TIMESERIES_COLUMNS)
         self.rod_table = loop.table("rods.csv", ROD_COLUMNS) if self.rods else None
-        self.history, self.snapshots = [], []
+        saved = loop.scene
+        if saved is not None:
+            self.history, self.interval = saved["history"], saved["interval"]
+            self.rest_centroid = saved["rest_centroid"]
+            self.snapshots = saved["snapshots"] if domain.comm.rank == 0 else []
+            for key, value in saved["rod_extremes"].items():
+                setattr(system, key, value)
+            return
+        self.rest_centroid = (self.mass * charge_centroid(domain.step) + self.depth * sum(
+            (rod.mass * rod.centre(0.0) for rod in self.rods), np.zeros(2))) / (self.mass + self.rods_mass)
+        self.history, self.snapshots = [], []      # snapshots: rank 0's
         self.interval = IntervalMean()
         self.snapshot(0.0)
 
@@ -216,9 +236,15 @@ class TumblingCharge(Scene):
     def headline_value(self) -> float:
         return self.history[-1]["torque_tractions_nm"] if self.history else 0.0
 
+    def state(self) -> dict:
+        """The records and snapshots so far, the open output interval, the rest state and the rods' motion."""
+        extremes = {key: getattr(self.system, key) for key in ROD_EXTREMES} if self.system else {}
+        return {"history": self.history, "snapshots": self.snapshots, "interval": self.interval,
+                "rest_level_m": self.rest_level, "rest_centroid": self.rest_centroid,
+                "rod_states": [rod.get_state() for rod in self.rods], "rod_extremes": extremes}
 
-def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: TumblingCharge, plan: dict,
-           level: float) -> dict:
+
+def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: TumblingCharge, plan: dict) -> dict:
     """The summary (the steady revolution's analysis, `mill_report`) and the figures; writes summary.json."""
     comm, mill, step, system = domain.comm, case.mill, domain.step, scene.system
     volume = step.volume()
@@ -226,7 +252,7 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     summary = {"scene": "mill", "model": case.model, "time_s": loop.t, "steps": loop.steps,
                "nodes": step.node_count(), "remeshes": len(domain.reports), **plan,
                "speed_fraction": mill.speed_fraction, "max_dt_s": loop.control.max_dt, "charge_mass_kg": scene.mass,
-               "rest_level_m": level, "rest_centroid_distance_m": float(np.hypot(*scene.rest_centroid)),
+               "rest_level_m": scene.rest_level, "rest_centroid_distance_m": float(np.hypot(*scene.rest_centroid)),
                "volume_change_rel": domain.ledger.material_change(volume) / initial_volume,
                "volume_drift_rel": volume / initial_volume - 1.0,
                "volume_merged_rel": sum(report.volume_merged for report in domain.reports) / initial_volume,
@@ -242,6 +268,7 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     summary["max_penetration_m"] = max(row["max_penetration_m"] for row in scene.history)
     summary["wall_time_s"] = loop.wall_time()
     summary["wall_time_per_simulated_s"] = summary["wall_time_s"] / loop.t
+    summary["resumed_from_s"] = loop.resumed_from
     summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     figures = []
@@ -249,6 +276,7 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
         figures = mill_report.figures(outdir, case, scene.history, scene.snapshots, summary)
     summary["figures"] = comm.bcast(figures, root=0)
     write_summary(comm, outdir / "summary.json", summary)
+    loop.finish()
     step.destroy()
     return summary
 

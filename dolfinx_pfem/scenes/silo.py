@@ -28,8 +28,8 @@ depth. `summary.json` reports the whole silo in both models: its volumes, forces
 length in plane strain (`solved_share_of_silo` records the factor's inverse); ratios are the same
 for either.
 
-A long run writes a checkpoint at a remesh every `[output] checkpoint_minutes` of wall time; `resume` continues
-an interrupted run from it, appending to the same files.
+A long run writes a checkpoint at a remesh every `[output] checkpoint_minutes` of wall time (`scenes.loop`);
+`scenes.resume` continues an interrupted run from it, appending to the same files.
 """
 
 from __future__ import annotations
@@ -40,7 +40,6 @@ import numpy as np
 from mpi4py import MPI
 
 from dolfinx_pfem import plots
-from dolfinx_pfem.checkpoint import remove_checkpoint
 from dolfinx_pfem.config import Case
 from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
@@ -48,7 +47,7 @@ from dolfinx_pfem.meshing.remesh import Box, SizeField
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
 from dolfinx_pfem.scenes import silo_report
 from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
-from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, read_resume_checkpoint, time_control
+from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
 from dolfinx_pfem.solver import DirichletCondition, MixedStep
 from dolfinx_pfem.tools import silo_tools
 
@@ -73,18 +72,10 @@ BEVERLOO_SLOT_C = (1.0, 1.1)
 BEVERLOO_SLOT_K = (1.4, 2.9)
 
 
-def resume(case: Case, outdir: Path) -> dict:
-    """Continue the interrupted run in `outdir` from its checkpoint (`case` is its case.toml); returns the summary.
-
-    Raises ConfigError when there is no usable checkpoint for this case (nothing is changed then).
-    """
-    return run(case, outdir, checkpoint=read_resume_checkpoint(MPI.COMM_WORLD, case, outdir))
-
-
 def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     """Fill the silo, let it settle behind the closed gate, open the gate and discharge; returns the summary.
 
-    With `checkpoint` (rank 0's payload of `resume`), continue from it instead of starting.
+    With `checkpoint` (rank 0's payload, `scenes.resume`), continue from it instead of starting.
     """
     comm = MPI.COMM_WORLD
     silo = case.silo
@@ -220,7 +211,7 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
         figures = comm.bcast(figures, root=0)
     summary["figures"] = figures
     write_summary(comm, outdir / "summary.json", summary)
-    remove_checkpoint(comm, outdir)
+    loop.finish()
     step.destroy()
     return summary
 
