@@ -2,8 +2,11 @@
 
 Exit status: 0 success, 2 bad input (:class:`~dolfinx_pfem.errors.ConfigError`, nothing
 left behind), 1 a run that failed numerically (:class:`~dolfinx_pfem.errors.SimulationError`,
-what was written is kept), 130 interrupted. Under ``mpirun`` a failure on one rank aborts the whole job
-(``MPI_Abort``): the other ranks would otherwise wait in their next collective call for ever.
+what was written is kept), 128 + the signal's number a run stopped by SIGTERM or SIGINT (Ctrl-C) at its next
+remesh, with its summary so far and a checkpoint to resume from (:class:`~dolfinx_pfem.errors.Interrupted`: 143,
+130), 130 interrupted at once (a second signal, or one outside the time loop). Under ``mpirun`` a failure on one
+rank aborts the whole job (``MPI_Abort``): the other ranks would otherwise wait in their next collective call for
+ever.
 
 Only ``run``, ``resume``, ``study`` and ``report`` import the scenes (and so DOLFINx and mpi4py); ``check``,
 ``cases`` and ``keys`` need nothing beyond the standard library and ``tomli_w``.
@@ -20,7 +23,7 @@ from pathlib import Path
 from typing import Sequence
 
 from dolfinx_pfem import __version__
-from dolfinx_pfem.errors import ConfigError, SimulationError
+from dolfinx_pfem.errors import ConfigError, Interrupted, SimulationError
 
 
 def _env_rank() -> int:
@@ -82,8 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--values", metavar="V1,V2,...", default=None,
                    help="values of the varied key instead of the study's (in the key's own unit)")
     p.add_argument("--reuse", action="store_true",
-                   help="keep a run whose directory already holds its summary.json for the same case.toml "
-                        "(resume an interrupted study, add values to a finished one)")
+                   help="keep a run whose directory already holds its summary.json for the same case.toml, "
+                        "continue one that holds a checkpoint (resume an interrupted study, add values to a "
+                        "finished one)")
     _add_set(p)
 
     p = sub.add_parser("report", help="recompute a finished silo run's discharge results and figures from its files",
@@ -215,8 +219,12 @@ def cmd_study(args: argparse.Namespace) -> int:
 
     values = parse_values(args.values)
     plan(args.name, args.case, args.overrides, values)  # all validation before MPI, DOLFINx or any output
-    result = run_study(args.name, args.case, args.out, args.overrides, values, echo=_env_rank() == 0,
-                       reuse=args.reuse)
+    try:
+        result = run_study(args.name, args.case, args.out, args.overrides, values, echo=_env_rank() == 0,
+                           reuse=args.reuse)
+    except Interrupted as exc:
+        raise Interrupted(f"{exc}; the same `dolfinx-pfem study` command with --reuse continues the study",
+                          exc.signal) from None
     if _env_rank() == 0:
         print(f"results: {result['outdir']}/")
         print(f"table: {result['table']}")
@@ -270,6 +278,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         _abort_other_ranks(1)
         return 1
+    except Interrupted as exc:      # every rank stops after the same step
+        if _env_rank() == 0:
+            print(f"stopped: {exc}", file=sys.stderr)
+        return 128 + exc.signal
     except KeyboardInterrupt:
         if _env_rank() == 0:
             print("interrupted", file=sys.stderr)

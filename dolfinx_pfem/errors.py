@@ -1,4 +1,4 @@
-"""The two kinds of failure a user can meet, mapped to exit codes by the CLI."""
+"""The kinds of failure and stop a user can meet, mapped to exit codes by the CLI."""
 
 
 class ConfigError(ValueError):
@@ -10,3 +10,12 @@ class SimulationError(RuntimeError):
 
     The message is the diagnosis: what failed, at which time and step, and what was tried.
     """
+
+
+class Interrupted(Exception):
+    """A run stopped by a signal after writing its summary so far (and, unless checkpoints are off, a checkpoint to
+    resume from); exit status 128 + `signal`. The message says where it stopped and how to continue."""
+
+    def __init__(self, message: str, signal: int):
+        super().__init__(message)
+        self.signal = signal

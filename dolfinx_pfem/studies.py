@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
+from dolfinx_pfem.checkpoint import NAME as CHECKPOINT
 from dolfinx_pfem.config import case_to_toml, load_case
 from dolfinx_pfem.errors import ConfigError, SimulationError
 
@@ -323,7 +324,8 @@ def run_study(name: str, base: str | None = None, outdir: Path | None = None, ov
     """Run a study (collective); returns {"table", "figures", "rows", "failed", "outdir"} (rows on rank 0).
 
     `reuse`: a run whose directory already holds a summary.json written for the same resolved case.toml is read,
-    not run again (an interrupted or extended study).
+    not run again (an interrupted or extended study); one that also holds a checkpoint (stopped by a signal, or
+    killed) is continued from it.
 
     Raises ConfigError before anything is written for bad input, SimulationError at the end when a run failed
     numerically (after the table and the figures of the others are written).
@@ -341,15 +343,19 @@ def run_study(name: str, base: str | None = None, outdir: Path | None = None, ov
     for _, _, case in runs:
         scenes.validate(case)
 
-    created, error, done = False, None, {}
+    created, error, done, stopped = False, None, {}, set()
     if comm.rank == 0:
         created = not outdir.exists()
         try:
             for label, _, case in runs:
                 rundir = outdir / label
                 text = case_to_toml(case)
-                if reuse and (rundir / "summary.json").is_file() and (rundir / "case.toml").is_file() \
-                        and (rundir / "case.toml").read_text(encoding="utf-8") == text:
+                same = reuse and (rundir / "case.toml").is_file() and \
+                    (rundir / "case.toml").read_text(encoding="utf-8") == text
+                if same and (rundir / CHECKPOINT).is_file():
+                    stopped.add(label)
+                    continue
+                if same and (rundir / "summary.json").is_file():
                     done[label] = json.loads((rundir / "summary.json").read_text(encoding="utf-8"))
                     continue
                 rundir.mkdir(parents=True, exist_ok=True)
@@ -358,7 +364,7 @@ def run_study(name: str, base: str | None = None, outdir: Path | None = None, ov
             if created:
                 shutil.rmtree(outdir, ignore_errors=True)
             error = f"--out {str(outdir)!r}: cannot write ({exc.strerror or exc})"
-    error, done = comm.bcast((error, done), root=0)
+    error, done, stopped = comm.bcast((error, done, stopped), root=0)
     if error is not None:
         raise ConfigError(error)
     comm.Barrier()
@@ -370,7 +376,9 @@ def run_study(name: str, base: str | None = None, outdir: Path | None = None, ov
             print(f"study {study.name} [{number}/{len(runs)}]: {study.key} = {value:g} -> {rundir}/", flush=True)
         summary, status = done.get(label), "ok"
         try:
-            if summary is None:
+            if label in stopped:
+                summary = scenes.resume(case, rundir)
+            elif summary is None:
                 summary = scenes.run(case, rundir)
             elif comm.rank == 0 and echo:
                 print(f"  {label}: reused {rundir}/summary.json", flush=True)

@@ -10,8 +10,10 @@ A very frictional column keeps its shape while a weak one spreads. Runs serially
 
 import json
 import math
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -133,3 +135,44 @@ def test_interrupted_collapse_resumes_to_the_same_rest(resumed_against_reference
     assert summary["resumed_from_s"] == [resumed_at] and 0.1 < resumed_at < 0.25
     assert summary["at_rest"] and summary["time_s"] == reference["time_s"]
     assert differences == []
+
+
+@pytest.mark.serial
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGINT"])
+def test_a_signal_stops_the_collapse_at_a_checkpoint_and_resume_finishes_it(tmp_path, run_differences, name):
+    """SIGTERM, or SIGINT (Ctrl-C), to `dolfinx-pfem run` of the tiny collapse once it has recorded 0.1 s: it
+    finishes the steps to its next remesh, writes a checkpoint there, its summary so far (stopped_because "signal
+    …", not at rest) and its figures, says how to resume, and exits with 128 + the signal's number; `dolfinx-pfem
+    resume` then comes to rest with the uninterrupted run's summary and tables to the last digit."""
+    from dolfinx_pfem import checkpoint
+
+    number = getattr(signal, name)
+    overrides = TINY + ["time.end=1.0", "output.fields=false"]
+    scenes.run(load_case("column", overrides), tmp_path / "reference")
+    out = tmp_path / "stopped"
+    args = [sys.executable, "-m", "dolfinx_pfem", "run", "column", "--out", str(out)]
+    for item in overrides:
+        args += ["--set", item]
+    rows, log = out / "timeseries.csv", tmp_path / "stderr.txt"
+    with open(log, "w") as stderr:
+        process = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=stderr, text=True)
+        deadline = time.monotonic() + 300
+        while process.poll() is None and time.monotonic() < deadline:
+            if rows.is_file() and len(rows.read_text().splitlines()) > 5:    # the header and 0.02 ... 0.1 s
+                break
+            time.sleep(0.02)
+        process.send_signal(number)
+        process.wait(timeout=300)
+    message = log.read_text()
+    assert process.returncode == 128 + number, message[-2000:]
+    assert f"dolfinx-pfem resume {out}" in message and "Traceback" not in message
+    stopped = json.loads((out / "summary.json").read_text())
+    assert stopped["stopped_because"].startswith(f"signal {name} at t = ") and not stopped["at_rest"]
+    assert 0.1 <= stopped["time_s"] < 0.5 and stopped["figures"]
+    assert (out / checkpoint.NAME).is_file()
+
+    resumed = subprocess.run([sys.executable, "-m", "dolfinx_pfem", "resume", str(out)], capture_output=True,
+                             text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert run_differences(tmp_path / "reference", out) == []
+    assert not (out / checkpoint.NAME).exists()

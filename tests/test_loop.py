@@ -4,6 +4,8 @@
 demand) shows exactly which steps the loop takes and when it calls the scene.
 """
 
+import os
+import signal
 from types import SimpleNamespace
 
 import numpy as np
@@ -11,6 +13,7 @@ import pytest
 from mpi4py import MPI
 
 from dolfinx_pfem.config import load_case
+from dolfinx_pfem.errors import Interrupted
 from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
 
 pytestmark = pytest.mark.serial
@@ -64,6 +67,9 @@ class StandInDomain:
 
 class Recorder(Scene):
     """Keeps the times of its outputs and events; stops once `stop_after` outputs are recorded."""
+
+    def state(self):
+        return {"outputs": self.outputs}
 
     def __init__(self, stop_after=None):
         self.outputs, self.events, self.stop_after = [], [], stop_after
@@ -133,3 +139,42 @@ def test_the_scene_stops_the_run_and_the_domain_remeshes_when_due(tmp_path):
     assert loop.run(domain, Recorder(stop_after=2)) == "2 outputs"
     assert loop.t == pytest.approx(0.02, abs=1e-15)
     assert (loop.steps, domain.remeshes) == (8, 3)
+
+
+class SignalledStep(StandInStep):
+    """Sends this process `number` while solving its `at`-th step."""
+
+    def __init__(self, number, at):
+        super().__init__()
+        self.number, self.at = number, at
+
+    def solve(self, dt):
+        if len(self.planned) + 1 == self.at:
+            os.kill(os.getpid(), self.number)
+        return super().solve(dt)
+
+
+@pytest.mark.parametrize("minutes, stopped_after", [(30.0, 8), (0.0, 5)])
+def test_a_stop_signal_ends_the_run_at_the_next_remesh_with_a_checkpoint(tmp_path, monkeypatch, minutes,
+                                                                         stopped_after):
+    """SIGTERM during the 5th step, remeshes every 4 steps: the run goes on to the remesh after the 8th step,
+    checkpoints there and stops; `finish` keeps the checkpoint and raises Interrupted (exit status 128 + 15). With
+    checkpoints off (checkpoint_minutes = 0) it stops after the 5th step and says it cannot be resumed. The
+    handlers are restored afterwards."""
+    from dolfinx_pfem.scenes import loop as loop_module
+
+    saved = []
+    monkeypatch.setattr(loop_module, "write_checkpoint", lambda comm, outdir, text, payload: saved.append(payload))
+    case = load_case("column", ["time.dt=1e-3", "time.max_dt=1e-3", "time.adaptive=false", "output.every=0.01",
+                                "output.fields=false", f"output.checkpoint_minutes={minutes}"])
+    loop = TimeLoop(case, tmp_path, 1.0, time_control(case))
+    domain = StandInDomain(SignalledStep(signal.SIGTERM, at=5), remesh_every=4)
+    domain.books = lambda: {}
+    before = signal.getsignal(signal.SIGTERM)
+    reason = loop.run(domain, Recorder())
+    assert signal.getsignal(signal.SIGTERM) is before
+    assert loop.steps == stopped_after and reason.startswith("signal SIGTERM at t = ")
+    assert len(saved) == (1 if minutes else 0) and ("cannot be resumed" in reason) == (not minutes)
+    with pytest.raises(Interrupted) as stop:
+        loop.finish()
+    assert stop.value.signal == signal.SIGTERM and str(stop.value) == reason

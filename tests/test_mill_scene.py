@@ -224,3 +224,38 @@ def test_interrupted_mill_with_rods_resumes_to_the_same_results(resumed_against_
     assert summary["resumed_from_s"] == [resumed_at] and 0.05 < resumed_at < 0.1
     assert summary["steps"] == reference["steps"] and len(summary["figures"]) == 3
     assert differences == []
+
+
+@pytest.mark.serial
+def test_a_stop_signal_leaves_the_mill_resumable(tmp_path, monkeypatch):
+    """SIGTERM once the short tiny mill is past 0.05 s: Interrupted (signal 15) after its summary so far, marked
+    stopped_because "signal SIGTERM …", with the figures its rows allow (not the measured revolution's torque
+    against the angle: it starts at the end of the ramp, 0.1 s) and a checkpoint; resumed, it reaches its end (no
+    stopped_because) from the checkpoint's time with all three."""
+    import os
+    import signal
+
+    from dolfinx_pfem import checkpoint, progress
+    from dolfinx_pfem.errors import Interrupted
+
+    case = load_case("mill", [*TINY, "mill.ramp_time=0.1", "mill.revolutions=0.05", "output.fields=false"])
+    update = progress.Progress.update
+
+    def signal_once(self, t, dt, nodes, value):
+        if t > 0.05 and not getattr(self, "signalled", False):
+            self.signalled = True
+            os.kill(os.getpid(), signal.SIGTERM)
+        update(self, t, dt, nodes, value)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(progress.Progress, "update", signal_once)
+        with pytest.raises(Interrupted) as stop:
+            scenes.run(case, tmp_path)
+    assert stop.value.signal == signal.SIGTERM and f"dolfinx-pfem resume {tmp_path}" in str(stop.value)
+    stopped = json.loads((tmp_path / "summary.json").read_text())
+    assert stopped["stopped_because"] == str(stop.value) and 0.05 < stopped["time_s"] < 0.1
+    assert stopped["figures"] == ["torque_time.png", "mill_fields.png"] and (tmp_path / checkpoint.NAME).is_file()
+    summary = scenes.resume(case, tmp_path)
+    assert "stopped_because" not in summary and summary["resumed_from_s"] == [stopped["time_s"]]
+    assert summary["figures"] == ["torque_time.png", "torque_angle.png", "mill_fields.png"]
+    assert summary["time_s"] == pytest.approx(mill.schedule(case)["end_s"])

@@ -224,3 +224,27 @@ def test_mini_mill_speed_study(shared_tmp):
         assert abs(float(row["energy_vs_tractions_rel"])) < 0.05
         assert float(row["wall_time_per_simulated_s"]) > 0.0
     assert [row["wall_time_s"] for row in again["rows"]] == [row["wall_time_s"] for row in result["rows"]]
+
+
+@pytest.mark.serial
+def test_reuse_continues_a_stopped_run_from_its_checkpoint(tmp_path, monkeypatch):
+    """With --reuse a run whose directory holds its case.toml and a checkpoint (stopped by a signal, or killed) is
+    continued from it, one that holds its summary.json only is read back, and one with neither is run."""
+    from dolfinx_pfem import checkpoint, scenes
+    from dolfinx_pfem.config import case_to_toml
+
+    _, runs = studies.plan("mill-speed", values=[0.35, 0.65, 0.95])
+    out = tmp_path / "study"
+    (stopped, _, stopped_case), (finished, _, finished_case), (new, _, _) = runs
+    for label, case in ((stopped, stopped_case), (finished, finished_case)):
+        (out / label).mkdir(parents=True)
+        (out / label / "case.toml").write_text(case_to_toml(case), encoding="utf-8")
+        (out / label / "summary.json").write_text('{"stopped_because": "as written"}', encoding="utf-8")
+    (out / stopped / checkpoint.NAME).write_bytes(b"")
+    calls = []
+    monkeypatch.setattr(scenes, "run", lambda case, rundir: calls.append(("run", rundir.name)) or {})
+    monkeypatch.setattr(scenes, "resume", lambda case, rundir: calls.append(("resume", rundir.name)) or {})
+    monkeypatch.setattr(studies, "study_figures", lambda study, outdir, results: [])
+    result = studies.run_study("mill-speed", None, out, values=[0.35, 0.65, 0.95], echo=False, reuse=True)
+    assert calls == [("resume", stopped), ("run", new)]
+    assert [row["status"] for row in result["rows"]] == ["ok", "ok: as written", "ok"]

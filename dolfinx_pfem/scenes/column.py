@@ -170,11 +170,10 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     summary["figures"] = figures(outdir, case, domain, scene.history, scene.outlines, summary) \
         if case.output.figures and scene.history else []
     write_summary(comm, outdir / "summary.json", summary)
-    if failure is None:
-        loop.finish()
     domain.step.destroy()
     if failure is not None:
         raise failure
+    loop.finish()
     return summary
 
 

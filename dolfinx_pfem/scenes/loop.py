@@ -13,7 +13,12 @@ an event, measures after every step, and when it must stop); `TimeLoop.run` owns
 3. the domain remeshes when due; a checkpoint is written right after a remesh every `[output]
    checkpoint_minutes` of wall time (`checkpoint`), from which `TimeLoop` with `checkpoint=` continues;
 4. the run stops at the end, or as soon as the scene's `stop_reason` holds: asked after the outputs (a rest test
-   on the recorded rows stops before a remesh) and again after the remesh (material leaves through a sink there).
+   on the recorded rows stops before a remesh) and again after the remesh (material leaves through a sink there);
+5. on SIGTERM or SIGINT (`StopSignals`) it finishes the steps up to the next remesh (at most `[mesh] remesh_every`),
+   writes a checkpoint there and stops: the scene writes its summary so far, and `finish` raises
+   `errors.Interrupted`, whose exit status is 128 + the signal's number (tests/test_loop.py,
+   tests/test_column_scene.py). Stopping at a remesh of the uninterrupted run, rather than remeshing at once, lets
+   `resume` continue it to the last digit.
 
 The controller's next proposal follows the step taken when that was cut short by a failure, else the previous
 proposal: output times clip the step taken, never the proposal.
@@ -21,6 +26,8 @@ proposal: output times clip the step taken, never the proposal.
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +37,7 @@ from mpi4py import MPI
 
 from dolfinx_pfem.checkpoint import read_checkpoint, remove_checkpoint, write_checkpoint
 from dolfinx_pfem.config import Case, case_to_toml
-from dolfinx_pfem.errors import ConfigError
+from dolfinx_pfem.errors import ConfigError, Interrupted
 from dolfinx_pfem.io import FieldWriter, TableWriter, remove_snapshots_except
 from dolfinx_pfem.pfem import PfemDomain
 from dolfinx_pfem.progress import Progress
@@ -100,6 +107,33 @@ class Scene:
         raise NotImplementedError
 
 
+class StopSignals:
+    """SIGTERM and SIGINT (Ctrl-C) while the loop runs: the first is `received` (its number) and the loop stops at
+    the next remesh with a checkpoint, a second raises KeyboardInterrupt at once. Outside the main thread (where
+    Python cannot catch signals) nothing is caught."""
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self):
+        self.received = 0
+        self.previous = {}
+
+    def _receive(self, number, frame):
+        if self.received:
+            raise KeyboardInterrupt
+        self.received = number
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self.previous = {number: signal.signal(number, self._receive) for number in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc):
+        for number, handler in self.previous.items():
+            signal.signal(number, handler)
+        return False
+
+
 def read_resume_checkpoint(comm, case: Case, outdir: Path) -> dict | None:
     """Rank 0's checkpoint payload of the run in `outdir` (None elsewhere; collective); raises ConfigError on every
     rank when there is no usable checkpoint for `case`."""
@@ -148,6 +182,8 @@ class TimeLoop:
         self.scene = saved["scene"] if self.resumed else None
         self.fields: FieldWriter | None = None
         self.tables: list[TableWriter] = []
+        self.signal = 0                 # the stop signal's number once one is received on any rank
+        self.interruption = ""          # why a stop signal ended the run, once it did
 
     # ------------------------------------------------------------------------------------------- files
     def table(self, name: str, columns: list[str]) -> TableWriter:
@@ -176,7 +212,10 @@ class TimeLoop:
         return self.earlier_wall_time + time.perf_counter() - self.clock
 
     def finish(self) -> None:
-        """The run is complete, its summary written: remove its checkpoint (collective)."""
+        """The run's summary is written: remove its checkpoint (collective). When a stop signal ended the run (not
+        one that came as it reached its end), keep it and raise `errors.Interrupted` instead, on every rank."""
+        if self.interruption:
+            raise Interrupted(self.interruption, self.signal)
         remove_checkpoint(self.comm, self.outdir)
 
     def close(self) -> None:
@@ -192,26 +231,13 @@ class TimeLoop:
 
     def run(self, domain: PfemDomain, scene: Scene, events: tuple[Event, ...] = ()) -> str | None:
         """Step `domain` from the loop's time to the end (closing the files whatever happens); returns the scene's
-        stop reason, or None when the end was reached."""
-        case = self.case
-        interval = 60.0 * case.output.checkpoint_minutes
+        stop reason or the stop signal's (`StopSignals`), or None when the end was reached."""
+        interval = 60.0 * self.case.output.checkpoint_minutes
         last_checkpoint = time.perf_counter()
         try:
-            with Progress(self.comm, self.end, headline=scene.headline) as progress:
+            with StopSignals() as signals, Progress(self.comm, self.end, headline=scene.headline) as progress:
                 while not self.at_end(self.t):
-                    t = self.t
-                    ahead = [e for e in events if t < e.time]
-                    stop = min([self.next_output, self.end] + [e.time for e in ahead])
-                    clipped = step_towards(self.proposed, t, stop, case.time.min_dt)
-                    reaching = [e for e in events if e.name not in self.passed and reached(t + clipped, e.time)]
-                    output_step = reached(t + clipped, min(self.next_output, self.end)) or \
-                        any(e.output for e in reaching)
-                    scene.before_step(t, clipped)
-                    dt = advance(domain.step, clipped, self.control, t,
-                                 store_reactions=output_step or scene.reactions_every_step)
-                    self.t, self.steps = t + dt, self.steps + 1
-                    domain.step_taken()
-                    reason = self._outputs(scene, [e for e in reaching if reached(self.t, e.time)], dt)
+                    dt, clipped, reason = self._step(domain, scene, events)
                     if reason is not None:
                         return reason
                     remeshed = domain.due()
@@ -222,12 +248,40 @@ class TimeLoop:
                     if reason is not None:
                         return reason
                     self.proposed = self.control.next_dt(domain.step, dt if dt < clipped else self.proposed)
-                    if remeshed and interval > 0 and time.perf_counter() - last_checkpoint >= interval:
+                    # Every rank stops after the same step, whichever saw the signal first.
+                    self.signal = self.comm.allreduce(signals.received, op=MPI.MAX)
+                    if remeshed and interval > 0 and (self.signal or
+                                                      time.perf_counter() - last_checkpoint >= interval):
                         self._save(domain, scene)
                         last_checkpoint = time.perf_counter()
+                    if self.signal and (remeshed or interval == 0):
+                        return self._interruption(checkpointed=interval > 0)
             return None
         finally:
             self.close()
+
+    def _step(self, domain: PfemDomain, scene: Scene, events: tuple[Event, ...]) -> tuple[float, float, str | None]:
+        """One step towards the next stop, and the scene's measurements, outputs and events after it: (the Δt
+        taken, the Δt planned, s, the scene's stop reason or None)."""
+        t = self.t
+        stop = min([self.next_output, self.end] + [e.time for e in events if t < e.time])
+        clipped = step_towards(self.proposed, t, stop, self.case.time.min_dt)
+        reaching = [e for e in events if e.name not in self.passed and reached(t + clipped, e.time)]
+        output_step = reached(t + clipped, min(self.next_output, self.end)) or any(e.output for e in reaching)
+        scene.before_step(t, clipped)
+        dt = advance(domain.step, clipped, self.control, t, store_reactions=output_step or scene.reactions_every_step)
+        self.t, self.steps = t + dt, self.steps + 1
+        domain.step_taken()
+        return dt, clipped, self._outputs(scene, [e for e in reaching if reached(self.t, e.time)], dt)
+
+    def _interruption(self, checkpointed: bool) -> str:
+        """The stop signal's reason, in words for the summary (kept for `finish`)."""
+        name = signal.Signals(self.signal).name
+        self.interruption = (f"signal {name} at t = {self.t:.6g} s: checkpoint written, `dolfinx-pfem resume "
+                             f"{self.outdir}` continues the run" if checkpointed else
+                             f"signal {name} at t = {self.t:.6g} s: no checkpoint ([output] checkpoint_minutes = 0), "
+                             "the run cannot be resumed")
+        return self.interruption
 
     def _outputs(self, scene: Scene, arrived: list[Event], dt: float) -> str | None:
         """The scene's measurements, outputs and events after the step of `dt` ending at `self.t`; its stop reason."""

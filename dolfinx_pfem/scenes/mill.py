@@ -158,8 +158,7 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     scene = TumblingCharge(case, domain, tools, system, level, loop)
     # The snapshots of the figures: at rest, at the end of the ramp and at the end.
     events = ([Event("ramp end", mill.ramp_time)] if mill.ramp_time > 0 else []) + [Event("end", plan["end_s"])]
-    loop.run(domain, scene, tuple(events))
-    return finish(case, outdir, loop, domain, scene, plan)
+    return finish(case, outdir, loop, domain, scene, plan, loop.run(domain, scene, tuple(events)))
 
 
 class TumblingCharge(Scene):
@@ -244,13 +243,16 @@ class TumblingCharge(Scene):
                 "rod_states": [rod.get_state() for rod in self.rods], "rod_extremes": extremes}
 
 
-def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: TumblingCharge, plan: dict) -> dict:
-    """The summary (the steady revolution's analysis, `mill_report`) and the figures; writes summary.json."""
+def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: TumblingCharge, plan: dict,
+           stopped_because: str | None) -> dict:
+    """The summary (the steady revolution's analysis, `mill_report`) and the figures; writes summary.json. A run
+    that ended before its end time (a stop signal) says why in `stopped_because`."""
     comm, mill, step, system = domain.comm, case.mill, domain.step, scene.system
     volume = step.volume()
     initial_volume = domain.ledger.initial
-    summary = {"scene": "mill", "model": case.model, "time_s": loop.t, "steps": loop.steps,
-               "nodes": step.node_count(), "remeshes": len(domain.reports), **plan,
+    summary = {"scene": "mill", "model": case.model, "time_s": loop.t,
+               **({"stopped_because": stopped_because} if stopped_because else {}),
+               "steps": loop.steps, "nodes": step.node_count(), "remeshes": len(domain.reports), **plan,
                "speed_fraction": mill.speed_fraction, "max_dt_s": loop.control.max_dt, "charge_mass_kg": scene.mass,
                "rest_level_m": scene.rest_level, "rest_centroid_distance_m": float(np.hypot(*scene.rest_centroid)),
                "volume_change_rel": domain.ledger.material_change(volume) / initial_volume,
@@ -265,19 +267,19 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     summary["rods_overlap_m"] = system.overlap if system else 0.0
     summary.update(mill_report.steady_revolution(scene.history, plan, mill.lifters, scene.mass + scene.rods_mass,
                                                  case.gravity, summary["rest_centroid_distance_m"]))
-    summary["max_penetration_m"] = max(row["max_penetration_m"] for row in scene.history)
+    summary["max_penetration_m"] = max((row["max_penetration_m"] for row in scene.history), default=0.0)
     summary["wall_time_s"] = loop.wall_time()
     summary["wall_time_per_simulated_s"] = summary["wall_time_s"] / loop.t
     summary["resumed_from_s"] = loop.resumed_from
     summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     figures = []
-    if case.output.figures and comm.rank == 0:
+    if case.output.figures and scene.history and comm.rank == 0:
         figures = mill_report.figures(outdir, case, scene.history, scene.snapshots, summary)
     summary["figures"] = comm.bcast(figures, root=0)
     write_summary(comm, outdir / "summary.json", summary)
-    loop.finish()
     step.destroy()
+    loop.finish()
     return summary
 
 

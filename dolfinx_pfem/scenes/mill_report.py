@@ -106,9 +106,11 @@ def steady_revolution(history: list[dict], plan: dict, lifters: int, mass: float
 
 
 def figures(outdir: Path, case, history: list[dict], snapshots: list[dict], summary: dict) -> list[str]:
-    """The mill's figures into `outdir`; returns their file names."""
+    """The mill's figures into `outdir`; returns their file names. The torques against the drum's angle need rows
+    in the measured revolution, which a run stopped before it (a stop signal) has not."""
+    measured = any(row["time_s"] >= summary["measured_from_s"] - 1e-9 for row in history)
     return [_torque_time(outdir / "torque_time.png", history, summary),
-            _torque_angle(outdir / "torque_angle.png", history, summary),
+            *([_torque_angle(outdir / "torque_angle.png", history, summary)] if measured else []),
             _fields(outdir / "mill_fields.png", case, snapshots)]
 
 

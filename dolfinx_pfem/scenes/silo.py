@@ -211,8 +211,8 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
         figures = comm.bcast(figures, root=0)
     summary["figures"] = figures
     write_summary(comm, outdir / "summary.json", summary)
-    loop.finish()
     step.destroy()
+    loop.finish()
     return summary
 
 
