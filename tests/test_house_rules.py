@@ -27,9 +27,6 @@ ALLOWED_LONG_MODULES = {
     "solver.py",
 }
 ALLOWED_LONG_FUNCTIONS = {
-    "scenes/column.py::run",
-    "scenes/mill.py::run",
-    "scenes/silo.py::run",
     "solver.py::MixedStep.__init__",
 }
 
