@@ -1,4 +1,4 @@
-"""One updated-Lagrangian time step of the stabilised P1-P1 mixed u-p problem, and the time loop.
+"""One updated-Lagrangian time step of the stabilised P1-P1 mixed u-p problem.
 
 A `MixedStep` owns everything that lives as long as one mesh: the mixed space, the state
 (velocity, pressure, cellwise deviatoric stress and plastic history), the compiled forms, the
@@ -10,7 +10,7 @@ A step is `solve(dt)` followed by `commit()` (constitutive update at the cells, 
 pressure, nodes moved). With the Impl-Ex scheme `solve` is one assembly and one linear solve with
 the extrapolated plastic factors; with the implicit scheme it is a Newton loop on the
 return-mapped deviator with the return map's tangent. A step that fails its checks (NaN, inverted
-element, linear or Newton failure) changes no state, so the time loop can retry it with a smaller Δt.
+element, linear or Newton failure) changes no state, so `time_control.advance` can retry it with a smaller Δt.
 
 Sign conventions: tension positive, p = tr σ / 3 negative in compression; gravity along −y.
 """
@@ -26,7 +26,6 @@ from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 
 from dolfinx_pfem import material as mat
-from dolfinx_pfem.errors import SimulationError
 from dolfinx_pfem.contact import ContactState
 from dolfinx_pfem.fluidity import FluidityField
 from dolfinx_pfem.rods import RodCoupling
@@ -707,71 +706,3 @@ class MixedStep:
             self.rods.destroy()
         if self.fluidity is not None:
             self.fluidity.destroy()
-
-
-@dataclass
-class TimeControl:
-    """Adaptive time-step rule: Δt bounded by how far nodes may travel relative to their element size.
-
-    Attributes:
-        dt: initial (and, when not adaptive, fixed) time step, s.
-        min_dt, max_dt: bounds, s.
-        adaptive: adapt Δt to the node travel.
-        travel_fraction: largest node travel per step as a fraction of the local element size.
-        growth: largest factor by which Δt may grow from one step to the next.
-        travel_limit: ``"speed"`` (the travel of the nodes) or ``"deformation"`` (their travel relative to the
-            element's mean motion: what distorts or inverts it; a rigidly turning mill charge is then limited
-            by its shear, not by the drum's rim speed over its smallest element).
-    """
-
-    dt: float
-    min_dt: float
-    max_dt: float
-    adaptive: bool = True
-    travel_fraction: float = 0.2
-    growth: float = 1.25
-    travel_limit: str = "speed"
-
-    def next_dt(self, step: MixedStep, dt_accepted: float) -> float:
-        """Time step for the next step after `dt_accepted` was taken."""
-        if not self.adaptive:
-            return self.dt
-        velocity = step.nodal_velocity()[step.cell_nodes]                  # (cells, 3, 2)
-        if self.travel_limit == "deformation":
-            velocity = velocity - velocity.mean(axis=1, keepdims=True)
-        speed = np.linalg.norm(velocity, axis=2).max(axis=1)
-        local = np.min(step.cell_size() / np.maximum(speed, 1e-30), initial=np.inf)
-        travel_limited = self.travel_fraction * step.comm.allreduce(local, op=MPI.MIN)
-        return float(np.clip(min(travel_limited, self.growth * dt_accepted), self.min_dt, self.max_dt))
-
-
-def step_towards(proposed: float, time_now: float, stop: float, min_dt: float) -> float:
-    """The step to take from `time_now` towards the next `stop` (an output time, a kink of a tool's motion): the
-    `proposed` one, or the rest when it fits; when the rest is less than two proposals it is halved, so no step
-    falls far below the proposal (a sliver of a step would let a contact correction become a velocity spike)."""
-    remaining = stop - time_now
-    if remaining <= proposed * (1.0 + 1e-9):
-        return max(remaining, min_dt)
-    if remaining < 2.0 * proposed:
-        return max(0.5 * remaining, min_dt)
-    return proposed
-
-
-def advance(step: MixedStep, dt: float, control: TimeControl, time_now: float,
-            store_reactions: bool = False) -> float:
-    """Take one step, halving Δt on failure down to `min_dt`; returns the Δt taken.
-
-    `store_reactions` keeps the supports' reactions of the step taken (for output steps).
-
-    Raises:
-        SimulationError: when even `min_dt` fails, naming the time and the reason.
-    """
-    while True:
-        check = step.solve(dt)
-        if check.ok:
-            step.commit(store_reactions)
-            return dt
-        if not control.adaptive or dt <= control.min_dt * (1.0 + 1e-12):
-            raise SimulationError(f"step at t = {time_now:.6g} s failed with dt = {dt:.3g} s: {check.reason}; "
-                                  f"no smaller step is allowed (min_dt = {control.min_dt:.3g} s)")
-        dt = max(0.5 * dt, control.min_dt)

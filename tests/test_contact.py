@@ -14,7 +14,8 @@ from mpi4py import MPI
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.to_dolfinx import to_dolfinx_mesh
-from dolfinx_pfem.solver import DirichletCondition, MixedStep, TimeControl, advance
+from dolfinx_pfem.solver import DirichletCondition, MixedStep
+from dolfinx_pfem.time_control import TimeControl, advance
 from dolfinx_pfem.tools import CylinderWall, Drum, Plane, Ramp, ToolSet
 
 DENSITY, GRAVITY = 2000.0, 9.81

@@ -16,7 +16,7 @@ from dolfinx_pfem.config import load_case
 from dolfinx_pfem.errors import ConfigError
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.scenes import mill, mill_report
-from dolfinx_pfem.solver import step_towards
+from dolfinx_pfem.time_control import step_towards
 from dolfinx_pfem.tools import Drum
 
 RADIUS, LIFTERS, LIFTER_DIAMETER = 0.142, 8, 0.025

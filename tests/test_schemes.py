@@ -13,7 +13,8 @@ from mpi4py import MPI
 
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.errors import SimulationError
-from dolfinx_pfem.solver import DirichletCondition, Integrator, MixedStep, TimeControl, advance
+from dolfinx_pfem.solver import DirichletCondition, Integrator, MixedStep
+from dolfinx_pfem.time_control import TimeControl, advance
 
 FLOOR = 3
 DENSITY, GRAVITY = 2300.0, 9.81

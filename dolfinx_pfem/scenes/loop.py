@@ -3,11 +3,11 @@
 A scene supplies its tools, domain and measurements as a `Scene` (what it records at an output time, does at
 an event, measures after every step, and when it must stop); `TimeLoop.run` owns the rest, step by step:
 
-1. the step taken is the controller's proposal (`solver.TimeControl.next_dt`) or less, towards the next stop:
+1. the step taken is the controller's proposal (`time_control.TimeControl.next_dt`) or less, towards the next stop:
    the nearest of the next output time (every `[output] every` s), the end and the `Event` times not yet passed.
-   `solver.step_towards` takes the rest to the stop when it fits and half of it when it is less than two
+   `time_control.step_towards` takes the rest to the stop when it fits and half of it when it is less than two
    proposals, so no step falls far below the proposal (tests/test_loop.py); a failed step is halved
-   (`solver.advance`);
+   (`time_control.advance`);
 2. the scene measures the step, then records its outputs when the step reached an output time, an output event
    or the end (once, however many of them it reached), then acts at the events it reached;
 3. the domain remeshes when due; a checkpoint is written right after a remesh every `[output]
@@ -41,7 +41,7 @@ from dolfinx_pfem.errors import ConfigError, Interrupted
 from dolfinx_pfem.io import FieldWriter, TableWriter, remove_snapshots_except
 from dolfinx_pfem.pfem import PfemDomain
 from dolfinx_pfem.progress import Progress
-from dolfinx_pfem.solver import TimeControl, advance, step_towards
+from dolfinx_pfem.time_control import TimeControl, advance, step_towards
 
 #: A step that ends within this relative shortfall of a stop (an output or event time) has reached it: the step
 #: towards a stop is its rest, so it lands there but for round-off.
