@@ -13,7 +13,8 @@ from mpi4py import MPI
 
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.errors import SimulationError
-from dolfinx_pfem.solver import DirichletCondition, Integrator, MixedStep
+from dolfinx_pfem.integrator import Integrator
+from dolfinx_pfem.solver import DirichletCondition, MixedStep
 from dolfinx_pfem.time_control import TimeControl, advance
 
 FLOOR = 3

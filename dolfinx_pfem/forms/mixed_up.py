@@ -10,7 +10,7 @@ where all integrals run over Ω_n (updated Lagrangian: the mesh is moved after e
 the tangent bulk modulus κ(p_n) per cell, and S is the PPP stabilisation applied to the pressure
 increment, so a body at rest (Δu = 0, p = p_n) satisfies the discrete equations exactly. The
 inertia term is ρ a(Δu) = ρ [m₁ (Δu − Δt v_n) − m₂ a_n] with two scalars of the integrator
-(backward Euler: m₁ = 1/Δt², m₂ = 0; Newmark–Bossak: see `solver.Integrator`).
+(backward Euler: m₁ = 1/Δt², m₂ = 0; Newmark–Bossak: see `integrator.Integrator`).
 
 The trial deviator of the step is
 

@@ -8,8 +8,9 @@ from mpi4py import MPI
 
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.config import Case
+from dolfinx_pfem.integrator import Integrator
 from dolfinx_pfem.mu_i import MuI
-from dolfinx_pfem.solver import DirichletCondition, Integrator, MixedStep
+from dolfinx_pfem.solver import DirichletCondition, MixedStep
 
 
 def material_model(case: Case) -> mat.DruckerPrager | MuI:
