@@ -542,7 +542,7 @@ class MixedStep:
         """Accept the solved step: constitutive update at the cells, new (v, a, p), nodes moved to Ω_{n+1}.
 
         With `store_reactions`, first keeps the supports' reactions of the step (one extra vector
-        assembly; see `support_reactions`, `support_force`), the contact forces (`contact_forces`) and the
+        assembly; see `support_force`), the contact forces (`contact_forces`) and the
         step's powers (`powers`, W, per metre in plane strain): internal ∫σ:∇v, gravity ∫ρg·v, kinetic
         energy rate, and with tools the contact power Σ f·v, the slip power Σ f·(v − v_tool) and the
         tools' power Σ f·v_tool; otherwise older ones are forgotten. With `move_mesh` False the nodes stay
@@ -623,26 +623,11 @@ class MixedStep:
         vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         self.reaction_residual = vector.array_r.copy()
         vector.destroy()
-        self.reaction_positions = self.msh.geometry.x[:, :2] + self.nodal_increment()
-
-    def _require_reactions(self):
-        if self.reaction_residual is None:
-            raise RuntimeError("no reactions stored for the last step: commit it with store_reactions=True")
-
-    def support_reactions(self, marker: int, component: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Owned nodes of one support: local geometry indices, coordinates on Ω_{n+1} (m), forces (N)."""
-        self._require_reactions()
-        dofs = self.constrained[(marker, component)]
-        owned = dofs[dofs < self.reaction_residual.size]
-        node_dofs = self.node_ux if component == 0 else self.node_uy
-        node_of_dof = np.full(self.solution.x.array.size, -1, dtype=np.int64)
-        node_of_dof[node_dofs] = np.arange(node_dofs.size)
-        nodes = node_of_dof[owned]
-        return nodes, self.reaction_positions[nodes], self.reaction_residual[owned]
 
     def support_force(self, markers: list[int], component: int) -> float:
         """Total force of the supports on `markers` along `component`, N; nodes shared by two count once."""
-        self._require_reactions()
+        if self.reaction_residual is None:
+            raise RuntimeError("no reactions stored for the last step: commit it with store_reactions=True")
         dofs = np.unique(np.concatenate([self.constrained[(m, component)] for m in markers]))
         owned = dofs[dofs < self.reaction_residual.size]
         return self.comm.allreduce(float(self.reaction_residual[owned].sum()), op=MPI.SUM)
