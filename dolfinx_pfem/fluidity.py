@@ -27,6 +27,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from dolfinx_pfem.forms.kinematics import Kinematics
+from dolfinx_pfem.linear_system import ksp_with_options
 
 TOLERANCE = 1e-4        # Newton stops when max |Δg| ≤ TOLERANCE · max g (or all g are 0): 3–4 iterations
 MAX_ITERATIONS = 20
@@ -63,16 +64,7 @@ class FluidityField:
         self.b = self.fluidity.vector.duplicate()
         self.flux_diagonal = self.A.createVecLeft()
         self.diagonal = self.A.createVecLeft()
-        self.ksp = PETSc.KSP().create(self.comm)
-        self.ksp.setOperators(self.A)
-        prefix = f"pfem_fluidity_{id(self)}_"
-        self.ksp.setOptionsPrefix(prefix)
-        options = PETSc.Options()
-        for key, value in PETSC_OPTIONS.items():
-            options[f"{prefix}{key}"] = value
-        self.ksp.setFromOptions()
-        for key in PETSC_OPTIONS:
-            del options[f"{prefix}{key}"]
+        self.ksp = ksp_with_options(self.comm, self.A, PETSC_OPTIONS, f"pfem_fluidity_{id(self)}_")
 
     def solve(self, material, trial_deviator: np.ndarray, pressure: np.ndarray, dt: float) -> np.ndarray:
         """The step's fluidity per local cell (1/s) for the trial deviators (cells, 4) and pressures (cells,)."""

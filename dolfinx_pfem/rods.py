@@ -209,14 +209,14 @@ class RodCoupling:
                 local.set(0.0)
             fem_petsc.assemble_vector(self.vector, self.sensitivity)
             self.vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-            fem_petsc.set_bc(self.vector, step.bcs, scale=0.0)
+            fem_petsc.set_bc(self.vector, step.system.bcs, scale=0.0)
             rhs_columns[:, j] = self.vector.array
             gap_columns[:, j] = self.gap_direction.vector.array
             tool_columns[:, j] = self.tool_direction.vector.array
         for matrix in (rhs, gaps, tools):
             matrix.assemble()
         solutions = rhs.duplicate()
-        step.ksp.getPC().getFactorMatrix().matSolve(rhs, solutions)
+        step.system.ksp.getPC().getFactorMatrix().matSolve(rhs, solutions)
         solutions.scale(-1.0)
 
         for matrix, form in zip(self.load_matrices, self.load_sensitivity):

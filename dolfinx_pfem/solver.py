@@ -1,16 +1,15 @@
 """One updated-Lagrangian time step of the stabilised P1-P1 mixed u-p problem.
 
-A `MixedStep` owns everything that lives as long as one mesh: the mixed space, the state
-(velocity, pressure, cellwise deviatoric stress and plastic history), the compiled forms, the
-matrix with its sparsity, and the KSP. Between remeshes the topology is fixed: the nodes are
-moved in place in ``mesh.geometry.x`` and the same forms, matrix and factorisation structure are
-reused (PETSc reuses the symbolic LU analysis while the nonzero pattern is unchanged).
+A `MixedStep` owns everything that lives as long as one mesh: the mixed space, the state (velocity,
+pressure, cellwise deviatoric stress and plastic history), the compiled forms and their linear system
+(`linear_system.LinearSystem`: matrix, supports, KSP). Between remeshes the topology is fixed: the nodes
+are moved in place in ``mesh.geometry.x`` and the same forms, matrix and factorisation structure are reused.
 
 A step is `solve(dt)` followed by `commit()` (constitutive update at the cells, new velocity and
 pressure, nodes moved). With the Impl-Ex scheme `solve` is one assembly and one linear solve with
-the extrapolated plastic factors; with the implicit scheme it is a Newton loop on the
-return-mapped deviator with the return map's tangent. A step that fails its checks (NaN, inverted
-element, linear or Newton failure) changes no state, so `time_control.advance` can retry it with a smaller Δt.
+the extrapolated plastic factors; with the implicit scheme it is a Newton loop on the return-mapped
+deviator with the return map's tangent (`newton`). A step that fails its checks (NaN, inverted element,
+linear or Newton failure) changes no state, so `time_control.advance` can retry it with a smaller Δt.
 
 Sign conventions: tension positive, p = tr σ / 3 negative in compression; gravity along −y.
 """
@@ -29,14 +28,15 @@ from dolfinx_pfem import material as mat
 from dolfinx_pfem.contact import ContactState
 from dolfinx_pfem.fluidity import FluidityField
 from dolfinx_pfem.integrator import Integrator
+from dolfinx_pfem.linear_system import LinearSystem
+from dolfinx_pfem.newton import ReturnMapLinearisation, newton_iterations
 from dolfinx_pfem.rods import RodCoupling
 from dolfinx_pfem.forms import mixed_up
-from dolfinx_pfem.forms.kinematics import Kinematics, tensor_from_vector4
+from dolfinx_pfem.forms.kinematics import Kinematics
 
 from mpi4py import MPI
 from petsc4py import PETSc
 
-DEFAULT_PETSC_OPTIONS = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
 SCHEMES = ("implex", "implicit")
 
 
@@ -125,6 +125,45 @@ class MixedStep:
         self.material = material
         self.kinematics = Kinematics(msh, model)
         self.timings = StepTimings()
+        self._build_spaces()
+        self._build_state()
+        self._build_coefficients(density, gravity)
+        # One residual form serves the solve and the reactions, and the solve is a Newton method on it:
+        # Impl-Ex is linear in (Δu, p), so one correction from the guess (0, p_n) solves it exactly.
+        # (Splitting the residual with ufl.lhs/rhs instead silently drops the PPP term on p_n in
+        # axisymmetry in UFL 2022.2: the two quadrature rules of S(p_n, q) cancel, and a column at rest
+        # then creeps.)
+        test = ufl.TestFunctions(self.W)
+        increment, pressure = ufl.split(self.solution)
+        deviator_of = self._deviator_of(increment, pressure)
+        deviatoric = deviator_of(self.kinematics)
+        residual = mixed_up.step_residual(self.kinematics, msh, (increment, pressure), test, self.coefficients,
+                                          deviatoric, stabilised)
+        if surface_load is not None:
+            residual -= surface_load(test[0])
+        self.contact = None
+        self.rods = None
+        if tools is not None:
+            contact_part = self._build_contact(tools, model, deviator_of, (increment, pressure), test[0],
+                                               contact_penalty, contact_recovery_speed)
+            residual += contact_part
+            if rods is not None:
+                self.rods = RodCoupling(self, rods, contact_part)
+        jacobian = ufl.derivative(residual, self.solution, ufl.TrialFunction(self.W))
+        self._build_power_forms(deviatoric, increment, pressure)
+        self.system = LinearSystem(self.W, facet_tags, dirichlet, residual, jacobian, petsc_options)
+        self.correction = fem.Function(self.W)
+        self.force_scale = self._weight_load_norm(test[0])
+        # The nonlocal μ(I) law's fluidity g, solved with the constitutive update (dolfinx_pfem/fluidity.py).
+        self.fluidity = None
+        if getattr(material, "nonlocal_amplitude", 0.0) > 0.0:
+            self.fluidity = FluidityField(msh, self.kinematics, material.cooperativity_length)
+        self._update_geometry_coefficients()
+
+    def _build_spaces(self):
+        """The mixed space W of (Δu, p), P1-P1, the DG0 spaces of the cell state and the maps cell → dofs of W,
+        cell → geometry nodes and geometry node → dofs of W."""
+        msh = self.msh
         cell = msh.ufl_cell()
         self.W = fem.FunctionSpace(msh, ufl.MixedElement([ufl.VectorElement("Lagrange", cell, 1),
                                                            ufl.FiniteElement("Lagrange", cell, 1)]))
@@ -151,8 +190,9 @@ class MixedStep:
         self.node_uy[self.cell_nodes] = self.cell_uy
         self.node_p[self.cell_nodes] = self.cell_p
 
-        # State at t_n. `old` holds (v_n, p_n) and `old_acceleration` (a_n, unused) in the mixed layout,
-        # so updates are array copies.
+    def _build_state(self):
+        """The state at t_n, at rest and stress-free (plastic factor 1), and the step's increment."""
+        # `old` holds (v_n, p_n) and `old_acceleration` (a_n, unused) in the mixed layout, so updates are array copies.
         self.solution = fem.Function(self.W, name="increment")
         self.old = fem.Function(self.W, name="state")
         self.old_acceleration = fem.Function(self.W, name="acceleration")
@@ -168,14 +208,19 @@ class MixedStep:
         self._iterate_update = None
         self.contact_forces = None
         self.reaction_residual = None
+        self.powers = None
 
+    def _build_coefficients(self, density: float, gravity: float):
+        """The step's coefficients: ρ (kg/m³), G, Δt and the inertia weights set by `solve`, g (m/s², along −y),
+        the state at t_n and the cellwise κ, β and PPP weight."""
+        msh = self.msh
         self.dt = fem.Constant(msh, PETSc.ScalarType(1.0))
         self.inertia_scale = fem.Constant(msh, PETSc.ScalarType(1.0))
         self.acceleration_weight = fem.Constant(msh, PETSc.ScalarType(0.0))
         self.coefficients = mixed_up.StepCoefficients(
             density=fem.Constant(msh, PETSc.ScalarType(density)),
-            shear_modulus=fem.Constant(msh, PETSc.ScalarType(material.shear_modulus)),
-            shear_compliance=fem.Constant(msh, PETSc.ScalarType(1.0 / material.shear_modulus)),
+            shear_modulus=fem.Constant(msh, PETSc.ScalarType(self.material.shear_modulus)),
+            shear_compliance=fem.Constant(msh, PETSc.ScalarType(1.0 / self.material.shear_modulus)),
             dt=self.dt,
             inertia_scale=self.inertia_scale,
             acceleration_weight=self.acceleration_weight,
@@ -188,58 +233,40 @@ class MixedStep:
             bulk_modulus=self.bulk_modulus,
             ppp_weight=self.ppp_weight if self.kinematics.axisymmetric else 1.0,
         )
-        # One residual form serves the solve and the reactions, and the solve is a Newton method on it:
-        # Impl-Ex is linear in (Δu, p), so one correction from the guess (0, p_n) solves it exactly.
-        # (Splitting the residual with ufl.lhs/rhs instead silently drops the PPP term on p_n in
-        # axisymmetry in UFL 2022.2: the two quadrature rules of S(p_n, q) cancel, and a column at rest
-        # then creeps.)
-        test = ufl.TestFunctions(self.W)
-        increment, pressure = ufl.split(self.solution)
+
+    def _deviator_of(self, increment, pressure):
+        """The step's deviatoric stress s_{n+1} as a UFL expression of the kinematics it is evaluated with (the
+        bulk's, or the contact facets'): Impl-Ex's, linear in Δu, or the implicit scheme's Newton linearisation."""
         c = self.coefficients
-        if scheme == "implex":
+        if self.scheme == "implex":
             def deviator_of(kinematics):
                 return mixed_up.implex_deviator(kinematics, increment, c)
-        else:
-            # The return-mapped deviator s_k at the Newton iterate (Δu_k, p_k) plus its linearisation
-            # T·(s_trial(Δu) − s_trial(Δu_k)) + t_p (p − p_k): equal to s_k at the iterate, so the residual is
-            # exact, and ufl.derivative gives the consistent Jacobian wherever s enters (deviatoric work and
-            # the contact traction alike). `_return_map` sets s_k, T, t_p and the iterate.
-            self.iterate = fem.Function(self.W, name="iterate")
-            self.deviator_iterate = fem.Function(self.S4, name="deviator_iterate")
-            self.ds_dtrial = fem.Function(self.S16, name="ds_dtrial")
-            self.ds_dpressure = fem.Function(self.S4, name="ds_dpressure")
-            increment_k, pressure_k = ufl.split(self.iterate)
-            tangent = ufl.as_matrix([[self.ds_dtrial[4 * i + j] for j in range(4)] for i in range(4)])
+            return deviator_of
+        # s_k at the Newton iterate and its linearisation: dolfinx_pfem/newton.py; `_return_map` sets them.
+        self.linearisation = ReturnMapLinearisation(self.W, self.S4, self.S16, increment, pressure, c)
+        return self.linearisation.deviator
 
-            def deviator_of(kinematics):
-                return tensor_from_vector4(self.deviator_iterate) + mixed_up.deviator_linearisation(
-                    kinematics, increment - increment_k, pressure - pressure_k, c, tangent, self.ds_dpressure,
-                    increment_k)
-        deviatoric = deviator_of(self.kinematics)
-        residual = mixed_up.step_residual(self.kinematics, msh, (increment, pressure), test, c, deviatoric,
-                                          stabilised)
-        if surface_load is not None:
-            residual -= surface_load(test[0])
-        weight = self.kinematics.volume_weight()
-        self.contact = None
-        self.rods = None
-        if tools is not None:
-            # The deviator in the contact traction is evaluated at facet vertices: its hoop strain uses the cell's
-            # centroid radius (finite on the axis; the bulk's deviatoric work is at the centroid anyway).
-            facet_deviatoric = deviator_of(Kinematics(msh, model, hoop_radius=self.ppp_weight / (2.0 * np.pi))
-                                           if self.kinematics.axisymmetric else self.kinematics)
-            shear = c.shear_modulus
-            young = 9.0 * self.bulk_modulus * shear / (3.0 * self.bulk_modulus + shear)
-            self.contact = ContactState(msh, tools, contact_penalty, young, contact_recovery_speed,
-                                        axisymmetric=self.kinematics.axisymmetric)
-            contact_part = self.contact.residual(increment, pressure, facet_deviatoric, test[0],
-                                                 frozen=scheme == "implex")
-            residual += contact_part
-            self.contact.build_forms(increment, pressure, facet_deviatoric, frozen=scheme == "implex")
-            if rods is not None:
-                self.rods = RodCoupling(self, rods, contact_part)
-        jacobian = ufl.derivative(residual, self.solution, ufl.TrialFunction(self.W))
-        # Powers of the step at its solution (v = Δu/Δt on Ω_n), for the energy balance of `commit`.
+    def _build_contact(self, tools, model: str, deviator_of, trial, test_velocity, penalty: float,
+                       recovery_speed: float | None):
+        """The tools' frictional Nitsche contact (`self.contact`, its forms built); returns its residual part."""
+        increment, pressure = trial
+        # The deviator in the contact traction is evaluated at facet vertices: its hoop strain uses the cell's
+        # centroid radius (finite on the axis; the bulk's deviatoric work is at the centroid anyway).
+        facet_deviatoric = deviator_of(Kinematics(self.msh, model, hoop_radius=self.ppp_weight / (2.0 * np.pi))
+                                       if self.kinematics.axisymmetric else self.kinematics)
+        shear = self.coefficients.shear_modulus
+        young = 9.0 * self.bulk_modulus * shear / (3.0 * self.bulk_modulus + shear)
+        self.contact = ContactState(self.msh, tools, penalty, young, recovery_speed,
+                                    axisymmetric=self.kinematics.axisymmetric)
+        frozen = self.scheme == "implex"
+        contact_part = self.contact.residual(increment, pressure, facet_deviatoric, test_velocity, frozen=frozen)
+        self.contact.build_forms(increment, pressure, facet_deviatoric, frozen=frozen)
+        return contact_part
+
+    def _build_power_forms(self, deviatoric, increment, pressure):
+        """Powers of the step at its solution (v = Δu/Δt on Ω_n), W, for the energy balance of `commit`, and the
+        kinetic energy at t_n, J (per metre of depth in plane strain)."""
+        c, msh, weight = self.coefficients, self.msh, self.kinematics.volume_weight()
         dx = ufl.Measure("dx", domain=msh)
         self._power_forms = {
             "internal": fem.form(mixed_up.deviatoric_work(self.kinematics, msh, deviatoric / self.dt, increment)
@@ -248,43 +275,16 @@ class MixedStep:
         }
         velocity_old = ufl.split(self.old)[0]
         self._kinetic_energy_form = fem.form(0.5 * c.density * weight * ufl.inner(velocity_old, velocity_old) * dx)
-        self.powers = None
-        self.residual = fem.form(residual)
-        self.a = fem.form(jacobian)
-        self.correction = fem.Function(self.W)
-        load = -c.density * ufl.inner(c.gravity, test[0]) * self.kinematics.volume_weight() * ufl.dx(domain=msh)
+
+    def _weight_load_norm(self, test_velocity) -> float:
+        """‖weight's load vector‖₂, N: the scale of the implicit scheme's Newton tolerance (0 without gravity)."""
+        c, dx = self.coefficients, ufl.dx(domain=self.msh)
+        load = -c.density * ufl.inner(c.gravity, test_velocity) * self.kinematics.volume_weight() * dx
         load_vector = fem_petsc.assemble_vector(fem.form(load))
         load_vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        self.force_scale = load_vector.norm()
+        norm = load_vector.norm()
         load_vector.destroy()
-
-        msh.topology.create_connectivity(1, 2)
-        self.bcs = []
-        self.constrained = {}
-        for condition in dirichlet:
-            facets = facet_tags.find(condition.marker)
-            sub = self.W.sub(0).sub(condition.component)
-            dofs = fem.locate_dofs_topological(sub, 1, facets)
-            self.bcs.append(fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub))
-            self.constrained[(condition.marker, condition.component)] = dofs
-
-        self.A = fem_petsc.create_matrix(self.a)
-        self.b = fem_petsc.create_vector(self.residual)
-        self.ksp = PETSc.KSP().create(self.comm)
-        self.ksp.setOperators(self.A)
-        prefix = f"pfem_step_{id(self)}_"
-        self.ksp.setOptionsPrefix(prefix)
-        options = PETSc.Options()
-        for key, value in (petsc_options or DEFAULT_PETSC_OPTIONS).items():
-            options[f"{prefix}{key}"] = value
-        self.ksp.setFromOptions()
-        for key in (petsc_options or DEFAULT_PETSC_OPTIONS):
-            del options[f"{prefix}{key}"]
-        # The nonlocal μ(I) law's fluidity g, solved with the constitutive update (dolfinx_pfem/fluidity.py).
-        self.fluidity = None
-        if getattr(material, "nonlocal_amplitude", 0.0) > 0.0:
-            self.fluidity = FluidityField(msh, self.kinematics, material.cooperativity_length)
-        self._update_geometry_coefficients()
+        return norm
 
     # ---------------------------------------------------------------- geometry helpers
     def cell_coordinates(self) -> np.ndarray:
@@ -408,38 +408,26 @@ class MixedStep:
             update = self.material.return_map(trial, pressure, dt)
         self._iterate_update = update
         if with_tangent:
-            self.deviator_iterate.x.array[:] = update.deviatoric_stress.ravel()
             ds_dtrial, ds_dpressure = mat.return_map_tangent(self.material, trial, pressure, dt)
-            self.ds_dtrial.x.array[:] = ds_dtrial.ravel()
-            self.ds_dpressure.x.array[:] = ds_dpressure.ravel()
-            self.iterate.x.array[:] = self.solution.x.array
+            self.linearisation.set(update.deviatoric_stress, ds_dtrial, ds_dpressure, self.solution.x.array)
         self.timings.material += time.perf_counter() - t0
         return update
 
     def _assemble_residual(self) -> float:
-        """Residual at the current iterate into `self.b` (sign: b = −F, zero at supports); returns ‖F‖₂."""
-        with self.b.localForm() as b_local:
-            b_local.set(0.0)
-        fem_petsc.assemble_vector(self.b, self.residual)
-        fem_petsc.apply_lifting(self.b, [self.a], bcs=[self.bcs], x0=[self.solution.vector], scale=-1.0)
-        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        fem_petsc.set_bc(self.b, self.bcs, self.solution.vector, -1.0)
-        return self.b.norm()
+        """Residual at the current iterate into `system.b` (sign: b = −F, zero at supports); returns ‖F‖₂."""
+        return self.system.assemble_residual(self.solution)
 
     def _newton_correction(self) -> int:
-        """Assemble the Jacobian, solve J δ = F(iterate) (F in `self.b`), update the iterate; returns the KSP reason."""
+        """Assemble J, solve J δ = F(iterate) (F in `system.b`), update the iterate; returns the KSP reason."""
         t0 = time.perf_counter()
-        self.A.zeroEntries()
-        fem_petsc.assemble_matrix(self.A, self.a, bcs=self.bcs)
-        self.A.assemble()
+        self.system.assemble_jacobian()
         t1 = time.perf_counter()
-        self.ksp.solve(self.b, self.correction.vector)
-        self.correction.x.scatter_forward()
+        reason = self.system.solve(self.correction)
         self.solution.x.array[:] -= self.correction.x.array
         self.timings.assemble += t1 - t0
         self.timings.solve += time.perf_counter() - t1
         self.timings.iterations += 1
-        return self.ksp.getConvergedReason()
+        return reason
 
     def _implicit_residual(self, dt: float) -> float:
         """Return map and residual at the current iterate (implicit scheme); returns ‖F‖₂."""
@@ -448,22 +436,6 @@ class MixedStep:
         norm = self._assemble_residual()
         self.timings.assemble += time.perf_counter() - t0
         return norm
-
-    def _line_search(self, dt: float, norm_before: float, halvings: int = 4) -> float:
-        """Backtrack along the Newton correction just applied until ‖F‖ decreases (Armijo, 1e-4); returns ‖F‖.
-
-        Plasticity and contact switches make the Newton map non-smooth; a full step can then cycle between two
-        states (measured: a block sticking on a slope, residual alternating 0.10/0.14 for 60 iterations).
-        """
-        full = self.solution.x.array + self.correction.x.array      # the iterate before the correction
-        step = 1.0
-        for _ in range(halvings):
-            norm = self._implicit_residual(dt)
-            if norm < (1.0 - 1e-4 * step) * norm_before:
-                return norm
-            step *= 0.5
-            self.solution.x.array[:] = full - step * self.correction.x.array
-        return self._implicit_residual(dt)
 
     def solve(self, dt: float) -> StepCheck:
         """Solve the step with time step `dt`; no state changes. Returns the checks' verdict.
@@ -503,26 +475,11 @@ class MixedStep:
             u_dofs = np.concatenate([self.node_ux, self.node_uy])
             guess[u_dofs] = dt * self.old.x.array[u_dofs]
             self.timings.other += time.perf_counter() - t0
-            iterations, converged = 0, False
-            residual_norm = self._implicit_residual(dt)
-            scale = self.force_scale if self.force_scale > 0.0 else max(residual_norm, 1e-300)
-            while np.isfinite(residual_norm):
-                if residual_norm <= self.tolerance * scale:
-                    converged = True
-                    break
-                if iterations == self.max_iterations:
-                    break
-                reason = self._newton_correction()
-                iterations += 1
-                if reason < 0:
-                    return self._verdict(f"linear solver failed (KSP reason {reason})", iterations)
-                residual_norm = self._line_search(dt, residual_norm)
-            if not np.isfinite(residual_norm):
-                return self._verdict("NaN or Inf in the Newton residual", iterations)
-            if not converged:
-                return self._verdict(f"Newton did not converge in {iterations} iterations "
-                                     f"(relative residual {residual_norm / scale:.3g} > {self.tolerance:.3g})",
-                                     iterations)
+            iterations, failure = newton_iterations(lambda: self._implicit_residual(dt), self._newton_correction,
+                                                    self.solution, self.correction, self.force_scale,
+                                                    self.tolerance, self.max_iterations)
+            if failure:
+                return self._verdict(failure, iterations)
         t_check = time.perf_counter()
         if not np.all(np.isfinite(self.solution.x.array)):
             reason = "NaN or Inf in the solution"
@@ -619,7 +576,7 @@ class MixedStep:
         At a constrained dof it is the force the SUPPORT exerts on the material, N (per metre of depth
         in plane strain; full ring in axisymmetry). Called by `commit` before the state moves on.
         """
-        vector = fem_petsc.assemble_vector(self.residual)
+        vector = fem_petsc.assemble_vector(self.system.residual)
         vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         self.reaction_residual = vector.array_r.copy()
         vector.destroy()
@@ -628,15 +585,13 @@ class MixedStep:
         """Total force of the supports on `markers` along `component`, N; nodes shared by two count once."""
         if self.reaction_residual is None:
             raise RuntimeError("no reactions stored for the last step: commit it with store_reactions=True")
-        dofs = np.unique(np.concatenate([self.constrained[(m, component)] for m in markers]))
+        dofs = np.unique(np.concatenate([self.system.constrained[(m, component)] for m in markers]))
         owned = dofs[dofs < self.reaction_residual.size]
         return self.comm.allreduce(float(self.reaction_residual[owned].sum()), op=MPI.SUM)
 
     def destroy(self):
         """Free the PETSc objects (collective)."""
-        self.ksp.destroy()
-        self.A.destroy()
-        self.b.destroy()
+        self.system.destroy()
         if self.rods is not None:
             self.rods.destroy()
         if self.fluidity is not None:

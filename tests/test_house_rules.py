@@ -24,11 +24,8 @@ MAX_FUNCTION_LINES = 80
 # fails while a listed name no longer offends); never add one, split the new code instead.
 ALLOWED_LONG_MODULES = {
     "config.py",
-    "solver.py",
 }
-ALLOWED_LONG_FUNCTIONS = {
-    "solver.py::MixedStep.__init__",
-}
+ALLOWED_LONG_FUNCTIONS: set[str] = set()
 
 DESIGN_POINTER = re.compile(r"DESIGN(\.md)?\s*§")
 
