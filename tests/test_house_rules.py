@@ -22,9 +22,7 @@ MAX_FUNCTION_LINES = 80
 
 # The offenders of today. THIS LIST MUST ONLY SHRINK: split an offender and delete its entry (the second test
 # fails while a listed name no longer offends); never add one, split the new code instead.
-ALLOWED_LONG_MODULES = {
-    "config.py",
-}
+ALLOWED_LONG_MODULES: set[str] = set()
 ALLOWED_LONG_FUNCTIONS: set[str] = set()
 
 DESIGN_POINTER = re.compile(r"DESIGN(\.md)?\s*§")
