@@ -20,7 +20,7 @@ PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "dolfinx_pfem"
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 80
 
-# The offenders of today. THIS LIST MUST ONLY SHRINK: split an offender and delete its entry (the second test
+# The offenders of today (none). THIS LIST MUST ONLY SHRINK: split an offender and delete its entry (the second test
 # fails while a listed name no longer offends); never add one, split the new code instead.
 ALLOWED_LONG_MODULES: set[str] = set()
 ALLOWED_LONG_FUNCTIONS: set[str] = set()
