@@ -244,7 +244,9 @@ def test_reuse_continues_a_stopped_run_from_its_checkpoint(tmp_path, monkeypatch
     calls = []
     monkeypatch.setattr(scenes, "run", lambda case, rundir: calls.append(("run", rundir.name)) or {})
     monkeypatch.setattr(scenes, "resume", lambda case, rundir: calls.append(("resume", rundir.name)) or {})
-    monkeypatch.setattr(studies, "study_figures", lambda study, outdir, results: [])
+    from dolfinx_pfem import study_figures
+
+    monkeypatch.setattr(study_figures, "study_figures", lambda study, outdir, results: [])
     result = studies.run_study("mill-speed", None, out, values=[0.35, 0.65, 0.95], echo=False, reuse=True)
     assert calls == [("resume", stopped), ("run", new)]
     assert [row["status"] for row in result["rows"]] == ["ok", "ok: as written", "ok"]
