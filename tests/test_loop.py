@@ -120,6 +120,19 @@ def test_an_output_event_is_recorded_once_and_a_plain_event_is_a_stop(tmp_path):
     assert any(t == pytest.approx(0.007, abs=1e-15) for t in times)
 
 
+def test_an_output_just_after_an_event_is_recorded_at_the_event(tmp_path):
+    """A layer placed at 9.97 ms, 0.03 ms before the output at 10 ms (Δt 3 ms): the output is recorded at the
+    event instead of after a 0.03 ms sliver step, and the next ones keep their cadence."""
+    loop = _loop(tmp_path, end=0.02)
+    step = StandInStep()
+    scene = Recorder()
+    loop.run(StandInDomain(step), scene, events=(Event("layer 1", 0.00997),))
+    assert min(step.committed) > 1e-3
+    assert scene.outputs == pytest.approx([0.00997, 0.02], abs=1e-15)
+    assert scene.events == [("layer 1", pytest.approx(0.00997, abs=1e-15))]
+    assert step.reactions[len([t for t in np.cumsum(step.committed) if t < 0.00997 - 1e-12])] is True
+
+
 def test_a_failed_step_is_halved_and_the_next_proposal_follows_it(tmp_path):
     """The first 3 ms step fails: 1.5 ms is taken and the controller grows the next from it (×1.25: 1.875 ms,
     2.344 ms), not from the 3 ms proposal. The 4.281 ms left to the output at 10 ms are taken as two halves, which

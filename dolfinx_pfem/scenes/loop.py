@@ -48,6 +48,8 @@ from dolfinx_pfem.solver import TimeControl, advance, step_towards
 ARRIVAL = 1e-9
 #: The run has reached its end within this relative shortfall of it.
 END_ARRIVAL = 1e-12
+#: An output time less than this fraction of the proposed step after an event is recorded at the event.
+OUTPUT_JOIN = 0.5
 
 
 def time_control(case: Case, max_dt: float | None = None) -> TimeControl:
@@ -267,7 +269,8 @@ class TimeLoop:
         stop = min([self.next_output, self.end] + [e.time for e in events if t < e.time])
         clipped = step_towards(self.proposed, t, stop, self.case.time.min_dt)
         reaching = [e for e in events if e.name not in self.passed and reached(t + clipped, e.time)]
-        output_step = reached(t + clipped, min(self.next_output, self.end)) or any(e.output for e in reaching)
+        output_step = reached(t + clipped, min(self.next_output, self.end)) or any(e.output for e in reaching) \
+            or self._output_joins_event(reaching, t + clipped)
         scene.before_step(t, clipped)
         dt = advance(domain.step, clipped, self.control, t, store_reactions=output_step or scene.reactions_every_step)
         self.t, self.steps = t + dt, self.steps + 1
@@ -287,14 +290,21 @@ class TimeLoop:
         """The scene's measurements, outputs and events after the step of `dt` ending at `self.t`; its stop reason."""
         t = self.t
         scene.after_step(t, dt)
-        if any(e.output for e in arrived) or reached(t, self.next_output) or self.at_end(t):
+        joined = self._output_joins_event(arrived, t)
+        if any(e.output for e in arrived) or reached(t, self.next_output) or self.at_end(t) or joined:
             scene.record(t, dt)
         for event in arrived:
             self.passed.add(event.name)
             scene.at_event(event, t)
-        if reached(t, self.next_output):
+        if reached(t, self.next_output) or joined:
             self.next_output += self.case.output.every
         return scene.stop_reason()
+
+    def _output_joins_event(self, arrived: list[Event], t: float) -> bool:
+        """Is the next output time so close after the events `arrived` at `t` (s), within `OUTPUT_JOIN` of the
+        proposal, that it is recorded there instead? Stepping on to it would be a sliver step (tests/test_loop.py)."""
+        return bool(arrived) and not reached(t, self.next_output) and \
+            self.next_output - t < OUTPUT_JOIN * self.proposed
 
     def _save(self, domain: PfemDomain, scene: Scene) -> None:
         """Checkpoint the run right after a remesh (collective)."""
