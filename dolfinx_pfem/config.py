@@ -68,6 +68,9 @@ LAW_KEYS = {"drucker_prager": ("friction", "cohesion", "relaxation_time"),
                      "nonlocal_amplitude")}
 OPTIONAL_LAW_KEYS = ("nonlocal_amplitude",)
 """The [material] keys each flow law reads; the other law's keys are refused."""
+FILLINGS = ("gravity_ramp", "layers")
+FILLING_KEYS = {"gravity_ramp": ("fill_time",), "layers": ("fill_rate", "fill_layers")}
+"""The [silo] keys each way of filling reads; the other's keys are refused."""
 
 _REQUIRED = object()  # marker default for keys that must be given
 
@@ -245,10 +248,21 @@ class SiloConfig:
     outlet_diameter: float = param(0.48, unit="m", gt=0, rule="< diameter", doc="outlet diameter")
     outlet_edge_radius: float = param(0.04, unit="m", ge=0, rule="< outlet_diameter / 2",
                                       doc="rounding radius of the outlet edge")
-    outlet_open_time: float = param(0.5, unit="s", ge=0, doc="time at which the outlet opens (settling before)")
+    outlet_open_time: float = param(0.5, unit="s", ge=0,
+                                    doc="time at which the outlet opens (settling before); with layers, counted "
+                                        "from the end of filling")
+    filling: str = param("gravity_ramp", choices=FILLINGS,
+                         rule="each filling's keys only (fill_time for gravity_ramp; fill_rate, fill_layers for "
+                              "layers)",
+                         doc="how the fill is placed: whole, with gravity ramped over fill_time, or in flat layers "
+                             "from the top at fill_rate")
     fill_time: float = param(0.25, unit="s", ge=0, rule="≤ outlet_open_time",
                              doc="gravity ramps from 0 to g over this time: gradual filling, which mobilises the "
-                                 "wall friction as in a filled silo (0: the fill is released at once)")
+                                 "wall friction as in a filled silo (0: the fill is released at once; gravity_ramp)")
+    fill_rate: float | None = param(None, kind="float", unit="m³/s", gt=0, rule="required with filling = layers",
+                                    doc="volume filled per second, whole silo (per metre of slot length in plane "
+                                        "strain; layers)")
+    fill_layers: int = param(10, ge=1, doc="number of flat layers the fill is placed in (layers)")
     wall_friction: float = param(0.6, unit="1", ge=0, doc="Coulomb friction coefficient μ at the walls")
     discharge_volume: float | None = param(None, kind="float", unit="m³", gt=0,
                                            doc="stop when this volume has left; absent = run to [time] end")
@@ -502,6 +516,20 @@ def _check_law_keys(table: dict) -> None:
                 raise ConfigError(f"[material] {key}: required key is missing (law = \"mu_i\")")
 
 
+def _check_filling_keys(table: dict) -> None:
+    """Each way of filling's keys only, and the layers' fill rate: a key of the other would be silently ignored."""
+    filling = table.get("filling", "gravity_ramp")
+    if filling not in FILLINGS:
+        return  # `_build` names the bad choice
+    for other, keys in FILLING_KEYS.items():
+        for key in keys:
+            if other != filling and key in table:
+                raise ConfigError(f"{_q('silo', key, table[key])}: not read by {_q('silo', 'filling', filling)} "
+                                  f"(it belongs to filling = {_fmt(other)})")
+    if filling == "layers" and "fill_rate" not in table:
+        raise ConfigError('[silo] fill_rate: required key is missing (filling = "layers")')
+
+
 def _check_cross(case: Case) -> None:
     material = case.material
     if material.law == "mu_i":
@@ -534,7 +562,7 @@ def _check_cross(case: Case) -> None:
         if s.outlet_edge_radius >= s.outlet_diameter / 2:
             raise ConfigError(f"{_q('silo', 'outlet_edge_radius', s.outlet_edge_radius, 'm')} must be smaller than "
                               f"half of {_q('silo', 'outlet_diameter', s.outlet_diameter, 'm')}")
-        if s.fill_time > s.outlet_open_time:
+        if s.filling == "gravity_ramp" and s.fill_time > s.outlet_open_time:
             raise ConfigError(f"{_q('silo', 'fill_time', s.fill_time, 's')} must not exceed "
                               f"{_q('silo', 'outlet_open_time', s.outlet_open_time, 's')}")
         for i, h in enumerate(case.output.marker_heights or ()):
@@ -658,6 +686,8 @@ def _from_raw(raw: dict, default_name: str) -> Case:
             raise ConfigError(f"[{section}] {key} = {_fmt(raw[section][key])}: scene {_fmt(scene)} does not read "
                               f"it ({instead})")
     _check_law_keys(raw.get("material", {}))
+    if scene == "silo":
+        _check_filling_keys(raw.get("silo", {}))
     sections = {name: _build(cls, name, raw.get(name, {})) for name, cls in _SECTIONS.items()}
     sections[scene] = _build(_SCENE_SECTIONS[scene], scene, raw.get(scene, {}))
     case = Case(**values, **sections)
@@ -708,6 +738,11 @@ def case_to_dict(case: Case) -> dict:
         if law != case.material.law:
             for key in keys:
                 out["material"].pop(key, None)
+    if case.silo is not None:
+        for filling, keys in FILLING_KEYS.items():
+            if filling != case.silo.filling:
+                for key in keys:
+                    out["silo"].pop(key, None)
     return out
 
 

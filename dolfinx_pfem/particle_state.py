@@ -111,3 +111,24 @@ def load_state(step: MixedStep, bundle: DolfinxMesh, state: ParticleState | None
     nodal = {name: values[rows] for name, values in nodal_sorted.items()}
     local_cells = {name: np.asarray(cells[name])[bundle.cell_input] for name in CELL_FIELDS}
     step.load_state(nodal, local_cells, dt_old, time)
+
+
+#: A cell's history in a fresh step (`MixedStep`'s initial state): no deviator, no plastic multiplier, the
+#: Impl-Ex plastic factor of an elastic cell.
+FRESH_CELL_VALUES = {"deviator": 0.0, "multiplier": 0.0, "plastic_factor": 1.0}
+
+
+def with_new_material(state: ParticleState, mesh: ParticleMesh) -> ParticleState:
+    """`state` on `mesh`, which is `state.mesh` with particles and triangles appended after its own rows (a
+    layer placed on the fill): the new particles at rest and stress-free (every nodal field 0, contact
+    status included), the new cells fresh (`FRESH_CELL_VALUES`)."""
+    new_nodes = mesh.num_points - state.mesh.num_points
+    new_cells = mesh.num_triangles - state.mesh.num_triangles
+    if new_nodes < 0 or new_cells < 0 or not np.array_equal(mesh.particle_id[:state.mesh.num_points],
+                                                            state.mesh.particle_id):
+        raise ValueError("the grown mesh must keep the state's particles and triangles as its first rows")
+    nodal = {name: np.concatenate([values, np.zeros((new_nodes,) + values.shape[1:])])
+             for name, values in state.nodal.items()}
+    cells = {name: np.concatenate([values, np.full((new_cells,) + values.shape[1:], FRESH_CELL_VALUES[name])])
+             for name, values in state.cells.items()}
+    return ParticleState(mesh=mesh, nodal=nodal, cells=cells, dt_old=state.dt_old, time=state.time)

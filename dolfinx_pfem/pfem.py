@@ -21,9 +21,12 @@ with the material between remeshes the tracer moves with it exactly (the P1 map)
 nothing. At a remesh each tracer is located in the new mesh; one that left through a sink is dropped
 (its position becomes NaN).
 
+Filling (`add_layer`): a flat layer of new material placed on the free surface (`meshing.layers`), the step
+rebuilt on the grown mesh as after a remesh.
+
 Volume ledger (m³; m² per metre of depth in plane strain): at any time
-initial = current + removed through sinks − changed by remeshing − changed by the material,
-each term reported; the material term is the deformation's own (compaction, dilation).
+initial + added by filling = current + removed through sinks − changed by remeshing − changed by the
+material, each term reported; the material term is the deformation's own (compaction, dilation).
 """
 
 from __future__ import annotations
@@ -37,12 +40,14 @@ import numpy as np
 from mpi4py import MPI
 
 from dolfinx_pfem.errors import SimulationError
+from dolfinx_pfem.meshing.initial import WALL
+from dolfinx_pfem.meshing.layers import stack_layer
 from dolfinx_pfem.meshing.particles import ParticleMesh
 from dolfinx_pfem.meshing.quality import shape_metric
 from dolfinx_pfem.meshing.remesh import RemeshOptions, RemeshReport, remesh
 from dolfinx_pfem.meshing.to_dolfinx import DolfinxMesh, to_dolfinx_mesh
 from dolfinx_pfem.meshing.transfer import locate_points, transfer_cells, transfer_nodal
-from dolfinx_pfem.particle_state import CELL_FIELDS, ParticleState, gather_state, load_state
+from dolfinx_pfem.particle_state import CELL_FIELDS, ParticleState, gather_state, load_state, with_new_material
 from dolfinx_pfem.solver import MixedStep
 
 
@@ -107,18 +112,21 @@ class VolumeLedger:
         initial: volume of the material at the start.
         sinks: total volume removed through sinks.
         remeshing: total volume change made by the remesh passes themselves (boundary coarsening, edges).
+        inflow: total volume of the layers placed by filling.
     """
 
     initial: float
     sinks: float = 0.0
     remeshing: float = 0.0
+    inflow: float = 0.0
 
     def material_change(self, current: float) -> float:
-        """Volume change by the material's own deformation: current − initial + sinks − remeshing."""
-        return current - self.initial + self.sinks - self.remeshing
+        """Volume change by the material's own deformation: current − initial − inflow + sinks − remeshing."""
+        return current - self.initial - self.inflow + self.sinks - self.remeshing
 
     def as_dict(self, current: float) -> dict:
-        return {"initial_m3": self.initial, "current_m3": current, "removed_through_sinks_m3": self.sinks,
+        return {"initial_m3": self.initial, "added_by_filling_m3": self.inflow, "current_m3": current,
+                "removed_through_sinks_m3": self.sinks,
                 "changed_by_remeshing_m3": self.remeshing, "changed_by_material_m3": self.material_change(current),
                 "remeshing_change_rel": self.remeshing / self.initial}
 
@@ -296,24 +304,62 @@ class PfemDomain:
             raise SimulationError(f"remesh produced {report.quality['inverted']} inverted elements "
                                   f"(quality {report.quality})")
         self.next_id = report.next_id
-        t3 = clock()
-        _accumulate(self.retired_step_timings, self.step.timings.as_dict())
-        self.step.destroy()
-        self.bundle = to_dolfinx_mesh(self.comm, self.particles)
-        t4 = clock()
-        self.step = self.build_step(self.bundle)
-        t5 = clock()
-        load_state(self.step, self.bundle, new_state)
-        self.loaded_state = new_state
-        phases.update(distribute=t4 - t3, build=t5 - t4, load=clock() - t5)
+        phases.update(self._install(new_state))
         phases["total"] = clock() - t0
         self.timings.append(self.comm.bcast(phases, root=0))
         self.ledger.sinks += report.volume_sink
         self.ledger.remeshing += report.volume_change
-        self.steps_since_remesh = 0
-        self.shape_after_remesh = self.cell_shapes()
         self.reports.append(report)
         return report
+
+    def add_layer(self, top: float, size: float) -> float:
+        """Place a flat layer of new material, at rest and stress-free, on the free surface up to the height
+        `top` with nodes about `size` apart (m; `meshing.layers.stack_layer`), and rebuild the step on the grown
+        mesh as a remesh does (collective). The layer's volume (m³, m² per metre in plane strain) is booked as
+        the ledger's inflow and returned. Raises SimulationError when the surface cannot take a flat layer."""
+        state = gather_state(self.step, self.bundle, self.particles)
+        outcome = None
+        if self.comm.rank == 0:
+            first_id = int(state.mesh.particle_id.max(initial=-1)) + 1
+            if self.next_id is not None:
+                first_id = max(first_id, int(self.next_id))
+            try:
+                layer = stack_layer(state.mesh, top, size, first_id, self.axisymmetric)
+            except ValueError as exc:
+                outcome = str(exc)
+            else:
+                state = with_new_material(state, layer.mesh)
+                wall_side = np.intersect1d(layer.new_rows, layer.mesh.boundary_nodes(WALL))
+                corner = layer.surface_rows[-1]
+                for name in state.nodal:
+                    if name.startswith("contact_active"):
+                        state.nodal[name][wall_side] = state.nodal[name][corner]
+                self.particles = layer.mesh     # old triangles keep their rows: the tracers stay where they are
+                outcome = (layer.volume, int(layer.mesh.particle_id.max()) + 1)
+        outcome = self.comm.bcast(outcome, root=0)
+        if isinstance(outcome, str):
+            raise SimulationError(f"filling: cannot place a layer up to {top:.6g} m: {outcome}")
+        volume, self.next_id = outcome
+        self._install(state)
+        self.ledger.inflow += volume
+        return volume
+
+    def _install(self, state: ParticleState | None) -> dict:
+        """Replace the step by one built on rank 0's `self.particles` and load `state` (rank 0's, made for
+        them) into it (collective); returns the wall-clock seconds of distribute, build and load."""
+        clock = time.perf_counter
+        t0 = clock()
+        _accumulate(self.retired_step_timings, self.step.timings.as_dict())
+        self.step.destroy()
+        self.bundle = to_dolfinx_mesh(self.comm, self.particles)
+        t1 = clock()
+        self.step = self.build_step(self.bundle)
+        t2 = clock()
+        load_state(self.step, self.bundle, state)
+        self.loaded_state = state
+        self.steps_since_remesh = 0
+        self.shape_after_remesh = self.cell_shapes()
+        return {"distribute": t1 - t0, "build": t2 - t1, "load": clock() - t2}
 
 
 def _accumulate(total: dict, part: dict) -> None:

@@ -146,7 +146,9 @@ def silo_discharge(outdir: Path, case, history, profiles, summary) -> list[str]:
     flow (Fig. 10). `history` rows are the solved domain's (`silo_report.symmetry_copies` of it make the silo)."""
     from dolfinx_pfem.scenes.silo_report import symmetry_copies
 
-    opening = case.silo.outlet_open_time
+    from dolfinx_pfem.scenes.filling import Filling
+
+    opening = Filling.of(case).opening_time
     after = [row for row in history if row["time_s"] >= opening - 1e-9]
     if len(after) < 2:
         return []

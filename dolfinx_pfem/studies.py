@@ -158,12 +158,14 @@ def parse_values(text: str | None) -> tuple | None:
 
 def plan(name: str, base: str | None = None, overrides: Sequence[str] = (), values: Sequence[float] | None = None):
     """The study's runs as [(label, value, Case)], every case loaded and validated (raises ConfigError)."""
+    from dolfinx_pfem.scenes.filling import Filling     # numpy: not at import, the CLI's parser imports this module
+
     study = get_study(name)
     if isinstance(overrides, str):
         overrides = [overrides]
     controlled = {study.key: "the key this study varies"}
     if study.stage == "confinement":
-        controlled["time.end"] = "set by this confinement-only study to [silo] outlet_open_time"
+        controlled["time.end"] = "set by this confinement-only study to the gate's opening time"
     for item in overrides:
         if _key_of(item) in controlled:
             raise ConfigError(f"--set {item!r}: {_key_of(item)} is {controlled[_key_of(item)]} "
@@ -182,15 +184,15 @@ def plan(name: str, base: str | None = None, overrides: Sequence[str] = (), valu
         items = [*study.fixed, *overrides, *varied]
         case = load_case(base, items)
         if study.stage == "confinement":
-            items.append(f"time.end={_literal(case.silo.outlet_open_time)}")
+            items.append(f"time.end={_literal(Filling.of(case).opening_time)}")
         items.append(f'case.name="{study.name}-{label}"')
         case = load_case(base, items)
         scene = "mill" if study.stage == "mill" else "silo"
         if case.scene != scene:
             raise ConfigError(f"--case {base!r}: study {study.name} needs a {scene} case, got scene {case.scene!r}")
-        if study.stage == "discharge" and case.time.end <= case.silo.outlet_open_time:
+        if study.stage == "discharge" and case.time.end <= Filling.of(case).opening_time:
             raise ConfigError(f"study {study.name} needs a discharge: [time] end = {case.time.end!r} s must exceed "
-                              f"[silo] outlet_open_time = {case.silo.outlet_open_time!r} s")
+                              f"the gate's opening at {Filling.of(case).opening_time!r} s")
         runs.append((label, value, case))
     return study, runs
 

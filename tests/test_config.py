@@ -160,9 +160,11 @@ def test_round_trip(write, tmp_path, scene):
     # every key of every section present (defaults filled in), None values omitted
     for section in ("material", "time", "solver", "mesh", "contact", "output", scene):
         assert f"[{section}]" in text
+    other_filling = {key for filling, keys in config.FILLING_KEYS.items()
+                     if scene == "silo" and filling != case.silo.filling for key in keys}
     for f in dataclasses.fields(type(case.scene_config)):
         if getattr(case.scene_config, f.name) is not None:
-            assert f"{f.name} =" in text
+            assert (f"{f.name} =" in text) != (f.name in other_filling), f.name   # the filling's keys only
     other_law = {key for law, keys in config.LAW_KEYS.items() if law != case.material.law for key in keys}
     for f in dataclasses.fields(config.MaterialConfig):
         assert (f"{f.name} =" in text) != (f.name in other_law), f.name   # the case's law's keys, all of them

@@ -1,8 +1,9 @@
 """Flat-bottomed silo: the granular fill, its confinement under gravity, wall and material pressures.
 
 The fill is meshed in the (r, z) half-plane (axisymmetric, concentric outlet) or the (x, y)
-half-plane (plane strain, slot outlet) and starts stress-free. It is filled gradually: gravity
-ramps from 0 to g over `[silo] fill_time`, then the fill settles behind the closed gate. The wall is
+half-plane (plane strain, slot outlet) and starts stress-free. It is filled gradually (`scenes.filling`):
+gravity ramps from 0 to g over `[silo] fill_time`, or the fill is placed in flat layers from the top at
+`[silo] fill_rate`; then it settles behind the closed gate. The wall is
 a rigid tool in frictional Nitsche contact with Coulomb coefficient `[silo] wall_friction`, and so are
 the floor (with the outlet's rounded lip) and the closed gate; the axis is a symmetry line. What this stage
 measures and checks against theory:
@@ -47,6 +48,8 @@ from dolfinx_pfem.meshing.remesh import Box, SizeField
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
 from dolfinx_pfem.scenes import silo_report
 from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
+from dolfinx_pfem.scenes.filling import Filling
+from dolfinx_pfem.scenes.silo_design import design_figure, design_pressures
 from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
 from dolfinx_pfem.solver import DirichletCondition, MixedStep
 from dolfinx_pfem.tools import silo_tools
@@ -85,7 +88,8 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
 
     # Wall, floor (with the rounded outlet lip) and gate are frictional contact tools; only the axis is a support.
     # Tools are evaluated at the end of each step: the gate must still be there for the step ending at the opening.
-    gate_gone = silo.outlet_open_time * (1.0 + 1e-9) + 1e-12
+    filling = Filling.of(case)
+    gate_gone = filling.opening_time * (1.0 + 1e-9) + 1e-12
     tools = silo_tools(silo.diameter, silo.outlet_diameter, silo.outlet_edge_radius, gate_gone,
                        silo.wall_friction)
     build = step_builder(case, [DirichletCondition(initial.AXIS, 0)], tools)
@@ -97,27 +101,35 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     if loop.resumed:
         domain = loop.resumed_domain(build, settings, axisymmetric=axisymmetric)
     else:
-        particles = initial.silo_fill(radius, silo.fill_height, outlet_radius, case.mesh.size, case.mesh.fine_size,
-                                      comm=comm)
+        particles = initial.silo_fill(radius, filling.layer_height, outlet_radius, case.mesh.size,
+                                      case.mesh.fine_size, comm=comm)
         domain = PfemDomain(comm, particles, build, settings, axisymmetric=axisymmetric)
-        domain.add_tracers(np.array([[r, z] for z in marker_levels(case)
-                                     for r in np.linspace(0.0, radius, MARKERS_PER_LEVEL)])
-                           if comm.rank == 0 else None)
+        levels = marker_levels(case)
+        add_marker_lines(domain, levels[:1] if filling.layers > 1 else levels, radius)
     scene = Discharge(case, domain, tools, loop)
-    stopped_because = loop.run(domain, scene, events=(Event("gate opens", silo.outlet_open_time, output=True),))
+    events = (*(Event(name, time) for name, time in filling.layer_placements()),
+              Event("gate opens", filling.opening_time, output=True))
+    stopped_because = loop.run(domain, scene, events=events)
     return finish(case, outdir, loop, domain, scene, stopped_because or f"[time] end = {case.time.end} s reached")
+
+
+def add_marker_lines(domain: PfemDomain, levels, radius: float) -> None:
+    """Seed a line of `MARKERS_PER_LEVEL` tracers from the axis to the wall at each height in `levels`, m."""
+    domain.add_tracers(np.array([[r, z] for z in levels for r in np.linspace(0.0, radius, MARKERS_PER_LEVEL)])
+                       if domain.comm.rank == 0 else None)
 
 
 class Discharge(Scene):
     """The silo's outputs: the time series, the wall's pressure profile and the markers at every output time, the
-    confinement results when the gate opens; the fill is ramped by gravity over `[silo] fill_time`, and the run
-    stops once `[silo] discharge_volume` has left."""
+    confinement results when the gate opens; the filling (`scenes.filling`: gravity ramped, or layers placed at
+    their events), and the run stops once `[silo] discharge_volume` has left."""
 
     headline = "discharged m³"
 
     def __init__(self, case: Case, domain: PfemDomain, tools, loop: TimeLoop):
         self.case, self.domain, self.tools, self.comm = case, domain, tools, domain.comm
         self.levels = marker_levels(case)
+        self.filling = Filling.of(case)
         self.fields = loop.field_writer()
         self.series = loop.table("timeseries.csv", TIMESERIES_COLUMNS)
         self.wall_table = loop.table("wall_pressure.csv", WALL_PRESSURE_COLUMNS)
@@ -126,18 +138,13 @@ class Discharge(Scene):
         self.confinement, self.history = saved["confinement"], saved["history"]
         self.profiles = saved["profiles"] if self.comm.rank == 0 else []     # rank 0's wall pressure profiles
 
-    def gravity_at(self, t: float) -> float:
-        """Gravity at time `t`, m/s²: ramped from 0 to g over `[silo] fill_time`."""
-        fill_time = self.case.silo.fill_time
-        return self.case.gravity * (min(1.0, t / fill_time) if fill_time > 0 else 1.0)
-
     def before_step(self, t: float, dt: float) -> None:
-        self.domain.step.set_gravity(self.gravity_at(t + dt))
+        self.domain.step.set_gravity(self.filling.gravity_at(t + dt))
 
     def record(self, t: float, dt: float) -> None:
         domain, history, comm = self.domain, self.history, self.comm
         step = domain.step
-        gravity = self.gravity_at(t)
+        gravity = self.filling.gravity_at(t)
         owned = step.msh.geometry.index_map().size_local
         loads = {load["tool"]: load for load in step.contact.tool_loads(step.contact_forces, owned, t)}
         discharged = domain.ledger.sinks
@@ -155,7 +162,7 @@ class Discharge(Scene):
         profile = wall_pressure_profile(step, 0.5 * self.case.silo.diameter, self.case.model == "axisymmetric")
         tracers = domain.tracer_positions()
         if comm.rank == 0:
-            tracers = tracers.reshape(len(self.levels), MARKERS_PER_LEVEL, 2)
+            tracers = tracers.reshape(-1, MARKERS_PER_LEVEL, 2)     # the lines of the layers placed so far
             self.marker_table.write_many([{"time_s": t, "discharged_volume_m3": discharged, "level": k, "index": i,
                                            "x_m": x, "y_m": y}
                                           for k, line in enumerate(tracers) for i, (x, y) in enumerate(line)])
@@ -166,9 +173,14 @@ class Discharge(Scene):
             self.fields.write(step, t)
 
     def at_event(self, event: Event, t: float) -> None:
-        """The gate opens: the confinement stage's results."""
+        """A layer is placed on the fill, with its marker line; or the gate opens: the confinement's results."""
+        layer = self.filling.layer_of(event.name)
+        if layer is not None:
+            self.domain.add_layer(self.filling.layer_top(layer), self.case.mesh.size)
+            add_marker_lines(self.domain, [self.levels[layer]], 0.5 * self.case.silo.diameter)
+            return
         self.confinement = confinement_summary(self.case, self.domain.step, self.history, self.profiles,
-                                               self.domain.ledger.initial, self.comm)
+                                               self.domain.ledger.initial + self.domain.ledger.inflow, self.comm)
 
     def stop_reason(self) -> str | None:
         volume = self.case.silo.discharge_volume
@@ -195,6 +207,8 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     summary.update(discharge_summary(case, domain, history))
     if confinement is not None:
         summary.update(comm.bcast(silo_report.discharge_report(outdir, case) if comm.rank == 0 else None, root=0))
+        summary["wall_pressure_design"] = comm.bcast(
+            design_pressures(outdir, case, confinement["lateral_pressure_ratio"]) if comm.rank == 0 else None, root=0)
     summary["not_modelled"] = []
     summary["wall_time_s"] = loop.wall_time()
     summary["resumed_from_s"] = loop.resumed_from
@@ -202,12 +216,13 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     figures = []
     if case.output.figures and confinement is not None:
-        opening = silo.outlet_open_time + 1e-9
+        opening = Filling.of(case).opening_time + 1e-9
         figures = plots.silo_confinement(outdir, case, step, [row for row in history if row["time_s"] <= opening],
                                          [p for p in profiles if p[0] <= opening], confinement)
         if comm.rank == 0:
             figures += plots.silo_discharge(outdir, case, history, profiles, summary)
             figures += silo_report.discharge_figures(outdir, case)
+            figures += design_figure(outdir, case, summary["wall_pressure_design"])
         figures = comm.bcast(figures, root=0)
     summary["figures"] = figures
     write_summary(comm, outdir / "summary.json", summary)
@@ -217,8 +232,12 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
 
 
 def marker_levels(case: Case) -> list[float]:
-    """Heights of the marker layers, m: `[output] marker_heights`, else `[output] markers` levels evenly spaced
-    over the fill, at the middle of equal layers: H (k − ½)/n, k = 1 … n."""
+    """Heights of the marker layers, m: with filling in layers, the layers' mid-heights; else `[output]
+    marker_heights`, else `[output] markers` levels evenly spaced over the fill, at the middle of equal layers:
+    H (k − ½)/n, k = 1 … n."""
+    filling = Filling.of(case)
+    if filling.layers > 1:
+        return [filling.marker_level(k) for k in range(filling.layers)]
     if case.output.marker_heights:
         return [float(h) for h in case.output.marker_heights]
     count = case.output.markers
@@ -233,7 +252,7 @@ def discharge_summary(case: Case, domain: PfemDomain, history: list[dict]) -> di
     copies = silo_report.symmetry_copies(case.model)
     ledger = domain.ledger
     volume = domain.step.volume()
-    after = [row for row in history if row["time_s"] > silo.outlet_open_time + 1e-9]
+    after = [row for row in history if row["time_s"] > Filling.of(case).opening_time + 1e-9]
     rate = float("nan")
     if len(after) >= 4:
         times = np.array([row["time_s"] for row in after])
@@ -251,7 +270,7 @@ def discharge_summary(case: Case, domain: PfemDomain, history: list[dict]) -> di
         "beverloo_band_kg_s": [low * bulk_density, high * bulk_density],
         "max_velocity_m_s": max((row["max_velocity_m_s"] for row in after), default=0.0),
         "max_penetration_m": max((row["max_penetration_m"] for row in history), default=0.0),
-        "volume_change_rel": ledger.material_change(volume) / ledger.initial,
+        "volume_change_rel": ledger.material_change(volume) / (ledger.initial + ledger.inflow),
         "volume_ledger": {key: value if key.endswith("_rel") else copies * value
                           for key, value in ledger.as_dict(volume).items()},
     }

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dolfinx_pfem.scenes.filling import Filling
+
 STAGNANT_SHARE = 0.1
 # The paper's snapshots: 1, 5, 10, 15, 17 and 20 m³ of the 20 m³ discharge (Figs. 3, 5, 6, 7), as shares.
 SNAPSHOT_SHARES = (0.05, 0.25, 0.5, 0.75, 0.85, 1.0)
@@ -42,12 +44,14 @@ def read_table(path: Path) -> dict[str, np.ndarray]:
 
 def read_markers(path: Path):
     """Marker positions per output time: (times (T,), discharged volumes (T,), positions (T, levels, per level, 2));
-    NaN positions for markers that have left."""
+    NaN positions for markers that have left, and for the lines of layers not yet placed (filling in layers)."""
     table = read_table(path)
-    times, first = np.unique(table["time_s"], return_index=True)
+    times, first, row_time = np.unique(table["time_s"], return_index=True, return_inverse=True)
     levels = int(np.nanmax(table["level"])) + 1
     per_level = int(np.nanmax(table["index"])) + 1
-    positions = np.stack([table["x_m"], table["y_m"]], axis=1).reshape(times.size, levels, per_level, 2)
+    positions = np.full((times.size, levels, per_level, 2), np.nan)
+    positions[row_time, table["level"].astype(int), table["index"].astype(int)] = \
+        np.stack([table["x_m"], table["y_m"]], axis=1)
     return times, table["discharged_volume_m3"][first], positions
 
 
@@ -190,7 +194,7 @@ def discharge_report(outdir: Path, case) -> dict:
     axisymmetric = case.model == "axisymmetric"
     times, volumes, positions = read_markers(outdir / "markers.csv")
     volumes = symmetry_copies(case.model) * volumes
-    opening = int(np.searchsorted(times, silo.outlet_open_time * (1 - 1e-9)))
+    opening = int(np.searchsorted(times, Filling.of(case).opening_time * (1 - 1e-9)))
     opening = min(opening, times.size - 1)
     fractions = stagnant_fraction(positions[opening], positions[-1], float(volumes[-1] - volumes[opening]),
                                   cross_section(0.5 * silo.diameter, axisymmetric), axisymmetric)
@@ -198,7 +202,7 @@ def discharge_report(outdir: Path, case) -> dict:
               "marker_heights_m": [float(np.nanmean(level[:, 1])) for level in positions[opening]],
               "stagnant_share_of_plug_descent": STAGNANT_SHARE,
               "flow_pattern": flow_pattern(fractions)}
-    report.update(bottom_pressure_rise(read_table(outdir / "wall_pressure.csv"), silo.outlet_open_time,
+    report.update(bottom_pressure_rise(read_table(outdir / "wall_pressure.csv"), Filling.of(case).opening_time,
                                        silo.fill_height))
     return report
 
@@ -213,7 +217,7 @@ def discharge_figures(outdir: Path, case) -> list[str]:
     silo = case.silo
     times, volumes, positions = read_markers(outdir / "markers.csv")
     volumes = symmetry_copies(case.model) * volumes
-    opening = min(int(np.searchsorted(times, silo.outlet_open_time * (1 - 1e-9))), times.size - 1)
+    opening = min(int(np.searchsorted(times, Filling.of(case).opening_time * (1 - 1e-9))), times.size - 1)
     snapshots = snapshot_indices(volumes, opening) if volumes[-1] > volumes[opening] else []
     names = plots.silo_markers(outdir, case, volumes, positions, snapshots)
     names += plots.silo_marker_trajectories(outdir, case, positions, snapshots, opening)
