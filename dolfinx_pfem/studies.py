@@ -95,6 +95,21 @@ def _fmt_b1(value: float) -> str:
     return f"b1-{value:.2f}"
 
 
+#: silo-filling's layered runs fill the reference silo's 88.7 m³ in 0.5 s and settle 0.25 s before the gate opens
+#: (the gravity ramp: 0.25 s of ramp, 0.25 s of settling).
+LAYERED_FILL_RATE = 177.3
+LAYERED_SETTLING = 0.25
+
+
+def _filling_setting(value: float) -> list:
+    if value == 0.0:
+        return ['silo.filling="gravity_ramp"']
+    if value < 1.0 or value != int(value):
+        raise ConfigError(f"--values: silo-filling takes 0 (the gravity ramp) or a layer count >= 1, got {value!r}")
+    return ['silo.filling="layers"', f"silo.fill_layers={int(value)}", f"silo.fill_rate={LAYERED_FILL_RATE!r}",
+            f"silo.outlet_open_time={LAYERED_SETTLING!r}"]
+
+
 STUDIES: dict[str, Study] = {s.name: s for s in (
     Study("silo-friction", "material.friction", (0.70, 0.85, 1.00, 1.15), "silo-study", "discharge", "b1",
           _fmt_b1, "b1 = material.friction 0.70-1.15 with a discharge: flow rate, stagnant zones (Figs. 5, 6)"),
@@ -108,6 +123,10 @@ STUDIES: dict[str, Study] = {s.name: s for s in (
     Study("silo-wall-pressure", "material.friction", (0.0, 0.1, 0.2, 0.5, 0.7, 1.0, 1.15), "silo", "confinement",
           "b1", _fmt_b1, "b1 = 0-1.15 with the case's wall friction, confinement only: wall pressure vs Janssen "
                    "(Fig. 9b)"),
+    Study("silo-filling", "silo.fill_layers", (0.0, 8.0, 16.0), "silo-study", "discharge", "fill_layers",
+          lambda n: "gravity-ramp" if n == 0 else f"layers-{int(n)}",
+          "the silo filled by the gravity ramp (0) and in 8 and 16 layers: wall pressures against EN 1991-4 and "
+          "the flow rate", settings=_filling_setting),
     Study("mill-speed", "mill.speed_fraction", (0.35, 0.65, 0.95), "mill", "mill", "speed_fraction",
           lambda f: f"speed-{100 * f:.0f}pct",
           "the lab mill at 35, 65, 95 % of critical speed: mean power and torque estimates vs speed (Fig. 17)"),
@@ -255,6 +274,9 @@ def number_at(mapping, *keys):
 
 
 def level_count(case) -> int:
+    """Marker levels of a silo run: one per layer when filled in layers, else `[output] marker_heights`/markers."""
+    if case.silo.filling == "layers":
+        return case.silo.fill_layers
     return len(case.output.marker_heights) if case.output.marker_heights else case.output.markers
 
 
@@ -285,6 +307,10 @@ def headline(study: Study, value: float, case, summary: dict | None, outdir: Pat
         row["mean_stagnant_fraction"] = float(np.mean(finite)) if len(finite) == levels and levels else float("nan")
         row["bottom_wall_pressure_rise_rel"] = number_at(summary, "bottom_wall_pressure_rise_rel")
         row["lateral_pressure_ratio"] = number_at(confinement, "lateral_pressure_ratio")
+        design = summary.get("wall_pressure_design") or {}
+        row.update({key: number_at(design, key) for key in ("fitted_lateral_ratio", "rms_dev_rel_en",
+                                                              "rms_dev_rel_fitted", "max_over_saturation",
+                                                              "discharge_over_filling_max")})
     else:
         rho_g = case.material.density * case.gravity
         height = number_at(confinement, "settled_height_m")

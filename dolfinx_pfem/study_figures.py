@@ -22,6 +22,8 @@ def _value_text(study: Study, value: float) -> str:
         return f"R = {1000 * value / 2:.0f} mm"
     if study.key == "material.bulk_modulus":
         return f"κ = {value / 1e6:g} MPa"
+    if study.key == "silo.fill_layers":
+        return f"{int(value)} layers" if value else "gravity ramp"
     return f"{study.key} = {value:g}"
 
 
@@ -41,8 +43,11 @@ def study_figures(study: Study, outdir: Path, results) -> list[str]:
             return rods_figures(outdir, study.name, runs)
         return speed_figures(outdir, study.name, runs)
     if study.stage == "discharge":
-        return [_markers_figure(study, outdir, done), _stagnant_figure(study, outdir, done),
-                _flow_rate_figure(study, outdir, done)]
+        names = [_markers_figure(study, outdir, done), _stagnant_figure(study, outdir, done),
+                 _flow_rate_figure(study, outdir, done)]
+        if study.key == "silo.fill_layers":
+            names.append(_design_pressure_figure(study, outdir, done))
+        return names
     return [_wall_profiles_figure(study, outdir, done)]
 
 
@@ -133,7 +138,37 @@ def _x_value(study, value):
 
 def _x_label(study):
     return {"material.friction": "b1 (material.friction)", "silo.outlet_diameter": "outlet radius R [mm]",
-            "material.bulk_modulus": "bulk modulus κ [Pa]"}.get(study.key, study.key)
+            "material.bulk_modulus": "bulk modulus κ [Pa]",
+            "silo.fill_layers": "layers (0: gravity ramp)"}.get(study.key, study.key)
+
+
+def _design_pressure_figure(study, outdir, done) -> str:
+    """Each run's wall pressure at the opening and its discharge envelope, with EN 1991-4's filling pressure of
+    the first run (`scenes.silo_design`)."""
+    import matplotlib.pyplot as plt
+
+    from dolfinx_pfem.scenes.silo_report import read_table
+
+    fig, ax = plt.subplots(figsize=(6.0, 6.0))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    en_drawn = False
+    for colour, (label, value, case, summary, rundir) in zip(colours, done):
+        path = Path(rundir) / "wall_pressure_design.csv"
+        if not path.is_file():
+            continue
+        table = read_table(path)
+        ax.plot(table["filling_pa"] / 1e3, table["height_m"], "-", color=colour,
+                label=f"{_value_text(study, value)}: at the opening")
+        ax.plot(table["discharge_envelope_pa"] / 1e3, table["height_m"], ":", color=colour,
+                label=f"{_value_text(study, value)}: discharge envelope")
+        if not en_drawn:
+            ax.plot(table["en_filling_pa"] / 1e3, table["height_m"], "k--", label="EN 1991-4 filling")
+            ax.plot(table["en_discharge_pa"] / 1e3, table["height_m"], "k-.", label="EN 1991-4 discharge")
+            en_drawn = True
+    ax.set_xlabel("horizontal wall pressure [kPa]")
+    ax.set_ylabel("height above the floor [m]")
+    ax.legend(fontsize=7)
+    return _save(fig, outdir, f"{study.name}_wall_pressure.png")
 
 
 def _flow_rate_figure(study, outdir, done) -> str:

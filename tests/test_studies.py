@@ -250,3 +250,13 @@ def test_reuse_continues_a_stopped_run_from_its_checkpoint(tmp_path, monkeypatch
     result = studies.run_study("mill-speed", None, out, values=[0.35, 0.65, 0.95], echo=False, reuse=True)
     assert calls == [("resume", stopped), ("run", new)]
     assert [row["status"] for row in result["rows"]] == ["ok", "ok: as written", "ok"]
+
+
+def test_silo_filling_plans_the_gravity_ramp_and_layered_runs():
+    _, runs = studies.plan("silo-filling", values=[0, 8])
+    (ramp_label, _, ramp), (layers_label, _, layered) = runs
+    assert (ramp_label, layers_label) == ("gravity-ramp", "layers-8")
+    assert ramp.silo.filling == "gravity_ramp" and ramp.silo.fill_rate is None
+    assert (layered.silo.filling, layered.silo.fill_layers, layered.silo.fill_rate) == ("layers", 8, 177.3)
+    with pytest.raises(ConfigError, match="layer count"):
+        studies.plan("silo-filling", values=[2.5])
