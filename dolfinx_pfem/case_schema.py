@@ -21,6 +21,9 @@ LAW_KEYS = {"drucker_prager": ("friction", "cohesion", "relaxation_time"),
                      "nonlocal_amplitude")}
 OPTIONAL_LAW_KEYS = ("nonlocal_amplitude",)
 """The [material] keys each flow law reads; the other law's keys are refused."""
+FILLINGS = ("gravity_ramp", "layers")
+FILLING_KEYS = {"gravity_ramp": ("fill_time",), "layers": ("fill_rate", "fill_layers")}
+"""The [silo] keys each way of filling reads; the other's keys are refused."""
 
 REQUIRED = object()  # marker default for keys that must be given
 
@@ -192,10 +195,21 @@ class SiloConfig:
     outlet_diameter: float = param(0.48, unit="m", gt=0, rule="< diameter", doc="outlet diameter")
     outlet_edge_radius: float = param(0.04, unit="m", ge=0, rule="< outlet_diameter / 2",
                                       doc="rounding radius of the outlet edge")
-    outlet_open_time: float = param(0.5, unit="s", ge=0, doc="time at which the outlet opens (settling before)")
+    outlet_open_time: float = param(0.5, unit="s", ge=0,
+                                    doc="time at which the outlet opens (settling before); with layers, counted "
+                                        "from the end of filling")
+    filling: str = param("gravity_ramp", choices=FILLINGS,
+                         rule="each filling's keys only (fill_time for gravity_ramp; fill_rate, fill_layers for "
+                              "layers)",
+                         doc="how the fill is placed: whole, with gravity ramped over fill_time, or in flat layers "
+                             "from the top at fill_rate")
     fill_time: float = param(0.25, unit="s", ge=0, rule="≤ outlet_open_time",
                              doc="gravity ramps from 0 to g over this time: gradual filling, which mobilises the "
-                                 "wall friction as in a filled silo (0: the fill is released at once)")
+                                 "wall friction as in a filled silo (0: the fill is released at once; gravity_ramp)")
+    fill_rate: float | None = param(None, kind="float", unit="m³/s", gt=0, rule="required with filling = layers",
+                                    doc="volume filled per second, whole silo (per metre of slot length in plane "
+                                        "strain; layers)")
+    fill_layers: int = param(10, ge=1, doc="number of flat layers the fill is placed in (layers)")
     wall_friction: float = param(0.6, unit="1", ge=0, doc="Coulomb friction coefficient μ at the walls")
     discharge_volume: float | None = param(None, kind="float", unit="m³", gt=0,
                                            doc="stop when this volume has left; absent = run to [time] end")

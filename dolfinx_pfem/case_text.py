@@ -12,6 +12,7 @@ from typing import Any
 
 from dolfinx_pfem.case_schema import (
     CASE_KEYS,
+    FILLING_KEYS,
     LAW_KEYS,
     NOT_READ_BY_SCENE,
     REQUIRED,
@@ -67,6 +68,11 @@ def case_to_dict(case: Case) -> dict:
         if law != case.material.law:
             for key in keys:
                 out["material"].pop(key, None)
+    if case.silo is not None:
+        for filling, keys in FILLING_KEYS.items():
+            if filling != case.silo.filling:
+                for key in keys:
+                    out["silo"].pop(key, None)
     return out
 
 

@@ -38,6 +38,8 @@ from typing import Any, Sequence
 from dolfinx_pfem.case_schema import (
     ALL_SECTIONS,
     DEFAULT_MODEL,
+    FILLING_KEYS,
+    FILLINGS,
     LAW_KEYS,
     MATERIAL_LAWS,
     NOT_READ_BY_SCENE,
@@ -224,6 +226,20 @@ def _check_law_keys(table: dict) -> None:
                 raise ConfigError(f"[material] {key}: required key is missing (law = \"mu_i\")")
 
 
+def _check_filling_keys(table: dict) -> None:
+    """Each way of filling's keys only, and the layers' fill rate: a key of the other would be silently ignored."""
+    filling = table.get("filling", "gravity_ramp")
+    if filling not in FILLINGS:
+        return  # `_build` names the bad choice
+    for other, keys in FILLING_KEYS.items():
+        for key in keys:
+            if other != filling and key in table:
+                raise ConfigError(f"{_q('silo', key, table[key])}: not read by {_q('silo', 'filling', filling)} "
+                                  f"(it belongs to filling = {toml_literal(other)})")
+    if filling == "layers" and "fill_rate" not in table:
+        raise ConfigError('[silo] fill_rate: required key is missing (filling = "layers")')
+
+
 def _check_cross(case: Case) -> None:
     material = case.material
     if material.law == "mu_i":
@@ -256,7 +272,7 @@ def _check_cross(case: Case) -> None:
         if s.outlet_edge_radius >= s.outlet_diameter / 2:
             raise ConfigError(f"{_q('silo', 'outlet_edge_radius', s.outlet_edge_radius, 'm')} must be smaller than "
                               f"half of {_q('silo', 'outlet_diameter', s.outlet_diameter, 'm')}")
-        if s.fill_time > s.outlet_open_time:
+        if s.filling == "gravity_ramp" and s.fill_time > s.outlet_open_time:
             raise ConfigError(f"{_q('silo', 'fill_time', s.fill_time, 's')} must not exceed "
                               f"{_q('silo', 'outlet_open_time', s.outlet_open_time, 's')}")
         for i, h in enumerate(case.output.marker_heights or ()):
@@ -381,6 +397,8 @@ def _from_raw(raw: dict, default_name: str) -> Case:
             raise ConfigError(f"[{section}] {key} = {toml_literal(raw[section][key])}: scene {toml_literal(scene)} "
                               f"does not read it ({instead})")
     _check_law_keys(raw.get("material", {}))
+    if scene == "silo":
+        _check_filling_keys(raw.get("silo", {}))
     sections = {name: _build(cls, name, raw.get(name, {})) for name, cls in SECTIONS.items()}
     sections[scene] = _build(SCENE_SECTIONS[scene], scene, raw.get(scene, {}))
     case = Case(**values, **sections)
