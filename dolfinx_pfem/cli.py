@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import sys
 import traceback
 from pathlib import Path
@@ -131,7 +130,8 @@ def cmd_keys(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    from dolfinx_pfem.config import case_to_toml, load_case
+    from dolfinx_pfem.api import load_case
+    from dolfinx_pfem.config import case_to_toml
 
     case = load_case(args.case, args.overrides)
     print(f"{args.case}: ok ({case.scene}, {case.model})")
@@ -141,73 +141,22 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from dolfinx_pfem.config import case_to_toml, load_case
+    from dolfinx_pfem import api
 
-    case = load_case(args.case, args.overrides)  # all validation before anything is created
-    outdir = Path(args.out) if args.out is not None else Path("results") / case.name
-    if outdir.exists() and not outdir.is_dir():
-        raise ConfigError(f"--out {str(outdir)!r}: exists and is not a directory")
-
-    from mpi4py import MPI  # lazily: check/cases/keys must not need MPI or DOLFINx
-
-    from dolfinx_pfem import scenes
-
-    comm = MPI.COMM_WORLD
-    validate = getattr(scenes, "validate", None)
-    if validate is not None:
-        validate(case)
-
-    created = False
-    if comm.rank == 0:
-        created = not outdir.exists()
-        try:
-            outdir.mkdir(parents=True, exist_ok=True)
-            tmp = outdir / ".case.toml.tmp"
-            tmp.write_text(case_to_toml(case), encoding="utf-8")
-            tmp.replace(outdir / "case.toml")
-            error = None
-        except OSError as exc:
-            if created:
-                shutil.rmtree(outdir, ignore_errors=True)
-            error = f"--out {str(outdir)!r}: cannot write ({exc.strerror or exc})"
-    else:
-        error = None
-    error = comm.bcast(error, root=0)
-    if error is not None:
-        raise ConfigError(error)
-    comm.Barrier()
-
-    try:
-        summary = scenes.run(case, outdir)
-    except ConfigError:
-        # Bad input discovered by the scene: the results would be meaningless; leave nothing behind.
-        if comm.rank == 0 and created:
-            shutil.rmtree(outdir, ignore_errors=True)
-        raise
-    comm.Barrier()
-    if comm.rank == 0:
-        print(f"results: {outdir}/")
+    case = api.load_case(args.case, args.overrides)  # all validation before anything is created
+    summary = api.run(case, args.out)
+    if _env_rank() == 0:
+        print(f"results: {api.run_directory(case, args.out)}/")
         if isinstance(summary, dict) and summary.get("figures"):
             print(f"figures: {summary['figures']}")
     return 0
 
 
 def cmd_resume(args: argparse.Namespace) -> int:
-    from dolfinx_pfem.config import load_case
+    from dolfinx_pfem import api
 
-    case_file = args.rundir / "case.toml"
-    if not case_file.is_file():
-        raise ConfigError(f"{str(args.rundir)!r}: not a run directory (no case.toml)")
-    case = load_case(case_file)
-
-    from mpi4py import MPI  # lazily, as for `run`
-
-    from dolfinx_pfem import scenes
-
-    scenes.validate(case)
-    summary = scenes.resume(case, args.rundir)
-    MPI.COMM_WORLD.Barrier()
-    if MPI.COMM_WORLD.rank == 0:
+    summary = api.resume(args.rundir)
+    if _env_rank() == 0:
         print(f"results: {args.rundir}/ (resumed at t = {summary['resumed_from_s'][-1]:.6g} s)")
         if summary.get("figures"):
             print(f"figures: {summary['figures']}")
