@@ -1,6 +1,6 @@
 """Column collapse: the runout under mesh refinement, law by law, against Lube et al. and the Kratos μ(I) run.
 
-The lab column of `cases/column.toml` (0.2 m wide sand on a rough floor, plane strain) at aspect ratios
+The lab column of `dolfinx_pfem/cases/column.toml` (0.2 m wide sand on a rough floor, plane strain) at aspect ratios
 a = H/L0 = 0.5, 1 and 2 (heights 0.1, 0.2, 0.4 m) on three uniform meshes (`[mesh] size` 10, 7 and 5 mm,
 each 1.4× finer than the last), for each law: Drucker–Prager (`column`) and μ(I) (`column-mu-i`, with
 `--nonlocal-amplitude` A for the nonlocal fluidity law; 0 runs the local law). Each run stops once at rest

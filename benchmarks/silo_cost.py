@@ -22,7 +22,7 @@ build, load) are summed, where the summary keeps only their total. The child's p
     python3 benchmarks/silo_cost.py                                   # the sweep + silo-quick (~12 min)
     python3 benchmarks/silo_cost.py --summary /tmp/ref/run1/summary.json
     python3 benchmarks/silo_cost.py --reuse --summary ...             # re-read finished runs, re-chart
-    python3 benchmarks/silo_cost.py --case cases/silo-quick-mu-i.toml --no-default \
+    python3 benchmarks/silo_cost.py --case dolfinx_pfem/cases/silo-quick-mu-i.toml --no-default \
         --workdir /tmp/silo_cost_mu_i --out benchmarks/results/silo_cost_mu_i.json    # the same sweep, μ(I)
 
 Writes `benchmarks/results/silo_cost.json` and `silo_cost.png`.
@@ -44,7 +44,7 @@ from refinement import refinement_table
 
 RESULTS = Path(__file__).resolve().parent / "results"
 REPO = Path(__file__).resolve().parent.parent
-CASE = REPO / "cases" / "silo-quick.toml"
+CASE = REPO / "dolfinx_pfem" / "cases" / "silo-quick.toml"
 SIZES = ((0.1, 0.04), (0.07, 0.028), (0.05, 0.02), (0.035, 0.014))   # each 1.4× finer than the last
 TOTALS = "timings_all_meshes.json"     # what the child's hook writes beside summary.json
 REMESH_PARTS = {"remesh: geometric": ("remesh",), "remesh: distribute + build": ("distribute", "build"),
@@ -322,7 +322,7 @@ def main(argv=None) -> int:
     parser.add_argument("--reuse", action="store_true", help="read finished runs in --workdir, do not rerun")
     parser.add_argument("--out", type=Path, default=RESULTS / "silo_cost.json")
     parser.add_argument("--case", type=Path, default=CASE,
-                        help="the silo case swept (default cases/silo-quick.toml; e.g. cases/silo-quick-mu-i.toml)")
+                        help="the silo case swept (default dolfinx_pfem/cases/silo-quick.toml)")
     args = parser.parse_args(argv)
 
     jobs = []

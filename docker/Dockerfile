@@ -23,7 +23,6 @@ COPY dolfinx_pfem/ /app/dolfinx_pfem/
 RUN bash scripts/setup \
     && rm -rf /var/lib/apt/lists/* /root/.cache/pip
 COPY .ci/ /app/.ci/
-COPY cases/ /app/cases/
 COPY benchmarks/ /app/benchmarks/
 COPY tests/ /app/tests/
 

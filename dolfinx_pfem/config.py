@@ -35,6 +35,7 @@ import math
 import os
 import tomllib
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -60,7 +61,7 @@ __all__ = [
     "schema_markdown",
 ]
 
-CASES_DIR = Path(__file__).resolve().parents[1] / "cases"
+CASES_DIR = Path(str(resources.files("dolfinx_pfem") / "cases"))  # package data: the built-in cases
 SCENES = ("silo", "column", "mill")
 MATERIAL_LAWS = ("drucker_prager", "mu_i")
 LAW_KEYS = {"drucker_prager": ("friction", "cohesion", "relaxation_time"),
@@ -584,7 +585,7 @@ def _check_cross(case: Case) -> None:
 # Reading
 # --------------------------------------------------------------------------------------
 def builtin_cases() -> dict[str, Path]:
-    """Built-in cases: name → path of ``cases/<name>.toml``, sorted by name."""
+    """Built-in cases: name → path of the package's ``cases/<name>.toml``, sorted by name."""
     if not CASES_DIR.is_dir():
         return {}
     return {p.stem: p for p in sorted(CASES_DIR.glob("*.toml"), key=lambda p: p.stem)}
@@ -698,7 +699,7 @@ def _from_raw(raw: dict, default_name: str) -> Case:
 def load_case(source: str | os.PathLike, overrides: Sequence[str] = ()) -> Case:
     """Read, override and validate a case.
 
-    ``source`` is a built-in case name (``cases/<name>.toml``) or a path to a TOML file.
+    ``source`` is a built-in case name (``dolfinx_pfem/cases/<name>.toml``) or a path to a TOML file.
     ``overrides`` are ``"section.key=value"`` strings (value parsed as a TOML literal, else
     taken as a bare string), applied before validation. Raises ConfigError.
     """

@@ -36,7 +36,7 @@ and `wall_force_n` the back wall's reaction on the material along +x (its thrust
 horizontal equilibrium at rest makes the last two equal; in axisymmetry the floor's is a sum of
 radial forces that the hoop stress balances, so the two are unrelated.
 
-Measured with `cases/column.toml` (0.2 m × 0.2 m sand, b1 = 0.75, μ = 0.5, h = L0/20, Impl-Ex, max_dt
+Measured with `dolfinx_pfem/cases/column.toml` (0.2 m × 0.2 m sand, b1 = 0.75, μ = 0.5, h = L0/20, Impl-Ex, max_dt
 1e-3 s): at rest at t = 0.84 s after 842 steps and 168 remeshes, 16 s serially; (L∞ − L0)/L0 = 1.445,
 H∞/H0 = 0.88, floor normal force = weight to 1e-8, floor friction = wall thrust (107 N/m) to 1e-6. Before the
 steps towards the output times were halved instead of ending in a sliver (`scenes.loop`), which changed only the
