@@ -22,15 +22,21 @@ STRESS_NAMES = {"axisymmetric": ("stress_rr", "stress_zz", "stress_tt", "stress_
                 "plane_strain": ("stress_xx", "stress_yy", "stress_zz", "stress_xy")}
 
 
+#: The run directory's subdirectory of the VTK snapshots; the ``.pvd`` series listing them are beside it.
+FIELDS_DIR = "fields"
+
+
 class FieldWriter:
-    """VTK series for ParaView, one ``.vtu``/``.pvtu`` per snapshot; a new mesh per snapshot is fine.
+    """VTK series for ParaView, one ``.vtu``/``.pvtu`` per snapshot in ``fields/``; a new mesh per snapshot is fine.
 
     ``fields.pvd``: velocity (m/s, nodal), the cellwise stress components (Pa) and plastic factor α
     (1 elastic → 0 fully plastic). ``pressure.pvd``: the nodal mean stress p (Pa, negative in
-    compression). Two series because DOLFINx 0.5.2 writes point-wise fields of one element per call.
+    compression). Two series because DOLFINx 0.5.2 writes point-wise fields of one element per call. Both
+    ``.pvd`` files are written at the top of the run directory at `close` (while the run goes, DOLFINx keeps its
+    own in ``fields/``).
 
     A run resumed from a checkpoint is segment ``k`` ≥ 1: its snapshots are files ``fields-r{k}…`` (DOLFINx numbers
-    each series from 0), `snapshots` are the earlier segments' ``{series: [(time, .pvtu name)]}`` up to the
+    each series from 0), `snapshots` are the earlier segments' ``{series: [(time, fields/….pvtu)]}`` up to the
     checkpoint, and ``fields.pvd``/``pressure.pvd`` list them all in time order at `close`.
     """
 
@@ -42,7 +48,10 @@ class FieldWriter:
         self.names = {series: f"{series}{base}" for series in self.SERIES}
         self.snapshots = {series: list((snapshots or {}).get(series, [])) for series in self.SERIES}
         self.counts = {series: 0 for series in self.SERIES}
-        self.files = {series: VTKFile(comm, str(self.outdir / f"{name}.pvd"), "w") for series, name in
+        if comm.rank == 0:
+            (self.outdir / FIELDS_DIR).mkdir(exist_ok=True)
+        comm.Barrier()
+        self.files = {series: VTKFile(comm, str(self.outdir / FIELDS_DIR / f"{name}.pvd"), "w") for series, name in
                       self.names.items()}
 
     def write(self, step, time: float):
@@ -61,21 +70,23 @@ class FieldWriter:
         self.files["fields"].write_function([velocity, *components, step.plastic_factor], time)
         self.files["pressure"].write_function(pressure, time)
         for series in self.SERIES:   # DOLFINx's naming: the series' stem, then the snapshot's number in 6 digits
-            self.snapshots[series].append((float(time), f"{self.names[series]}{self.counts[series]:06d}.pvtu"))
+            name = f"{self.names[series]}{self.counts[series]:06d}.pvtu"
+            self.snapshots[series].append((float(time), f"{FIELDS_DIR}/{name}"))
             self.counts[series] += 1
 
     def close(self):
-        for handle in self.files.values():
-            handle.close()
+        while self.files:   # DOLFINx's VTKFile writes its index again when destroyed: destroy each one now
+            self.files.popitem()[1].close()
         if self.comm.rank == 0:
             for series, entries in self.snapshots.items():
-                if self.names[series] != series:    # a resumed segment's own index: superseded by the whole one
-                    (self.outdir / f"{self.names[series]}.pvd").unlink(missing_ok=True)
+                # DOLFINx's index of this segment, superseded by the whole series' one
+                (self.outdir / FIELDS_DIR / f"{self.names[series]}.pvd").unlink(missing_ok=True)
                 write_collection(self.outdir / f"{series}.pvd", entries)
 
 
 def write_collection(path: Path, entries: list[tuple[float, str]]) -> None:
-    """A ParaView ``.pvd`` collection of ``(time s, file)`` snapshots (read back by `silo_report.snapshot_files`)."""
+    """A ParaView ``.pvd`` collection of ``(time s, file relative to the .pvd)`` snapshots (read back by
+    `silo_report.snapshot_files`)."""
     lines = ['<?xml version="1.0"?>', '<VTKFile type="Collection" version="1.0">', "  <Collection>"]
     lines += [f'    <DataSet timestep="{time!r}" part="0" file="{name}" />' for time, name in entries]
     lines += ["  </Collection>", "</VTKFile>", ""]
@@ -84,15 +95,15 @@ def write_collection(path: Path, entries: list[tuple[float, str]]) -> None:
 
 def remove_snapshots_except(outdir: Path, keep: dict) -> None:
     """Delete the ``.pvtu`` snapshots of the field series (and their pieces) not listed in `keep`
-    (``{series: [(time, .pvtu name)]}``): those an interrupted run wrote after its checkpoint."""
-    outdir = Path(outdir)
+    (``{series: [(time, fields/….pvtu)]}``): those an interrupted run wrote after its checkpoint."""
+    folder = Path(outdir) / FIELDS_DIR
     for series in FieldWriter.SERIES:
         listed = {name for _, name in keep.get(series, [])}
-        for snapshot in outdir.glob(f"{series}*.pvtu"):
-            if snapshot.name in listed:
+        for snapshot in folder.glob(f"{series}*.pvtu"):
+            if f"{FIELDS_DIR}/{snapshot.name}" in listed:
                 continue
             for piece in set(re.findall(r'<Piece Source="([^"]+)"', snapshot.read_text())):
-                (outdir / piece).unlink(missing_ok=True)
+                (folder / piece).unlink(missing_ok=True)
             snapshot.unlink()
 
 

@@ -1,6 +1,7 @@
 """`pip install .` (not editable) into a fresh venv over Debian's Python: the installed `dolfinx-pfem` finds its
-built-in cases (package data) from any directory and runs a case (~10 s: the venv, the install, a 0.02 s
-column without figures)."""
+built-in cases (package data) from any directory and runs a case into the run directory's layout: the VTK
+snapshots in ``fields/``, their ``.pvd`` series at the top (~6 s: the venv, the install, a 0.02 s column
+without figures)."""
 
 import json
 import os
@@ -63,3 +64,10 @@ def test_installed_command_runs_a_case(installed, tmp_path):
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["steps"] > 0 and summary["time_s"] == pytest.approx(0.02)
+    top = sorted(path.name for path in (tmp_path / "run").iterdir())
+    assert top == ["case.toml", "fields", "fields.pvd", "outlines.csv", "pressure.pvd", "summary.json",
+                   "timeseries.csv"]
+    snapshots = sorted(path.name for path in (tmp_path / "run" / "fields").iterdir())
+    assert snapshots == [f"{series}{part}{k:06d}.{kind}" for series in ("fields", "pressure")
+                         for part, kind in (("", "pvtu"), ("_p0_", "vtu")) for k in range(3)]
+    assert 'file="fields/fields000002.pvtu"' in (tmp_path / "run" / "fields.pvd").read_text()

@@ -25,7 +25,7 @@ Outputs in the run directory: `summary.json` (runout L∞ = the largest x of the
 (L∞ − L0)/L0 with L0 = width, the final height = the largest y, the volume ledger, the floor's and
 the wall's loads, counts and timings), `timeseries.csv` (one row per output time), `outlines.csv`
 (the material boundary as segments at every output time), the VTK series `fields.pvd` and
-`pressure.pvd` (one `.vtu`/`.pvtu` per output time, each with its own mesh, so remeshing is no
+`pressure.pvd` (one `.vtu`/`.pvtu` per output time in `fields/`, each with its own mesh, so remeshing is no
 problem for ParaView; the first is the column as placed at t = 0), and the figures
 `deposit_profiles.png`, `runout.png`, `deposit_pressure.png`.
 

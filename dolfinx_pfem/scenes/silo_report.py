@@ -1,7 +1,7 @@
 """Discharge results of a silo run read back from its run directory: flow pattern, pressures, snapshots.
 
 Everything here works from the files a run writes (`markers.csv`, `wall_pressure.csv`,
-`timeseries.csv`, the VTK `fields*.pvtu` snapshots), so a finished run can be re-reported
+`timeseries.csv`, the VTK `fields/fields*.pvtu` snapshots), so a finished run can be re-reported
 (`dolfinx-pfem report DIR`) without simulating again. Pressures are positive in compression.
 
 Whole silo. The files hold the solved domain: the (r, z) half-plane, which stands for the whole
@@ -144,12 +144,12 @@ def bottom_pressure_rise(wall_table: dict[str, np.ndarray], opening_time: float,
 
 def snapshot_files(outdir: Path) -> list[Path]:
     """The VTK field snapshots of a run in output order (one per row of timeseries.csv): those `fields.pvd` lists
-    (a resumed run's continue in other files), else, while a run is still going, its ``fields*.pvtu``."""
+    (a resumed run's continue in other files), else, while a run is still going, its ``fields/fields*.pvtu``."""
     index = Path(outdir) / "fields.pvd"
     if index.is_file():
         listed = re.findall(r'<DataSet [^>]*file="([^"]+)"', index.read_text())
         return [Path(outdir) / name for name in dict.fromkeys(listed)]
-    return sorted(Path(outdir).glob("fields[0-9]*.pvtu"))
+    return sorted((Path(outdir) / "fields").glob("fields[0-9]*.pvtu"))
 
 
 def read_snapshot(path: Path):
