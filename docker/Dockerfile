@@ -24,6 +24,7 @@ RUN bash scripts/setup \
     && rm -rf /var/lib/apt/lists/* /root/.cache/pip
 COPY .ci/ /app/.ci/
 COPY benchmarks/ /app/benchmarks/
+COPY examples/ /app/examples/
 COPY tests/ /app/tests/
 
 ENV PATH=/app/.venv/bin:$PATH
