@@ -27,15 +27,16 @@ __all__ = ["load_case", "run", "resume", "run_directory", "override_strings"]
 
 
 def _literal(value: Any, where: str) -> str:
-    """`value` as an inline TOML literal, for a ``section.key=value`` override."""
+    """`value` (numpy scalars included) as an inline TOML literal, for a ``section.key=value`` override."""
+    if hasattr(value, "dtype") and hasattr(value, "item"):
+        value = value.item()
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, int):
         return str(value)
-    if isinstance(value, float) or (hasattr(value, "dtype") and hasattr(value, "item")):
-        number = float(value)
-        return repr(number) if math.isfinite(number) else ("nan" if math.isnan(number) else
-                                                           ("inf" if number > 0 else "-inf"))
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else
+                                                         ("inf" if value > 0 else "-inf"))
     if isinstance(value, (str, os.PathLike)):
         return json.dumps(os.fspath(value))   # a JSON string is a TOML basic string
     if isinstance(value, Mapping):

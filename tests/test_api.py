@@ -29,6 +29,14 @@ def test_keyword_and_nested_overrides_are_the_cli_sets():
     assert case.solver.petsc_options["ksp_type"] == "cg" and case.solver.petsc_options["pc_type"] == "lu"
 
 
+def test_numpy_scalars_and_paths():
+    import numpy as np
+
+    case = dolfinx_pfem.load_case(ROOT / "dolfinx_pfem" / "cases" / "silo-quick.toml", mesh__size=np.float64(0.08),
+                                  mesh__remesh_every=np.int64(3), output__fields=np.bool_(False))
+    assert (case.mesh.size, case.mesh.remesh_every, case.output.fields) == (0.08, 3, False)
+
+
 def test_rods_as_a_list_of_tables():
     rods = [{"diameter": 0.02, "count": 2, "density": 7850.0}]
     case = dolfinx_pfem.load_case("mill", ["mesh.size=0.008"], mill__rods=rods, mesh__fine_size=0.008)
