@@ -25,7 +25,7 @@ Outputs in the run directory: `summary.json` (runout L∞ = the largest x of the
 (L∞ − L0)/L0 with L0 = width, the final height = the largest y, the volume ledger, the floor's and
 the wall's loads, counts and timings), `timeseries.csv` (one row per output time), `outlines.csv`
 (the material boundary as segments at every output time), the VTK series `fields.pvd` and
-`pressure.pvd` (one `.vtu`/`.pvtu` per output time, each with its own mesh, so remeshing is no
+`pressure.pvd` (one `.vtu`/`.pvtu` per output time in `fields/`, each with its own mesh, so remeshing is no
 problem for ParaView; the first is the column as placed at t = 0), and the figures
 `deposit_profiles.png`, `runout.png`, `deposit_pressure.png`.
 
@@ -36,7 +36,7 @@ and `wall_force_n` the back wall's reaction on the material along +x (its thrust
 horizontal equilibrium at rest makes the last two equal; in axisymmetry the floor's is a sum of
 radial forces that the hoop stress balances, so the two are unrelated.
 
-Measured with `cases/column.toml` (0.2 m × 0.2 m sand, b1 = 0.75, μ = 0.5, h = L0/20, Impl-Ex, max_dt
+Measured with `dolfinx_pfem/cases/column.toml` (0.2 m × 0.2 m sand, b1 = 0.75, μ = 0.5, h = L0/20, Impl-Ex, max_dt
 1e-3 s): at rest at t = 0.84 s after 842 steps and 168 remeshes, 16 s serially; (L∞ − L0)/L0 = 1.445,
 H∞/H0 = 0.88, floor normal force = weight to 1e-8, floor friction = wall thrust (107 N/m) to 1e-6. Before the
 steps towards the output times were halved instead of ending in a sliver (`scenes.loop`), which changed only the
