@@ -114,7 +114,7 @@ def region_of(scene: str, case, points, triangles, velocity):
     if scene == "silo":
         d = case.silo.outlet_diameter
         return (np.hypot(centroids[:, 0], centroids[:, 1]) <= 2.0 * d) & (centroids[:, 1] >= 0.0)
-    from dolfinx_pfem.scenes.mill import schedule
+    from dolfinx_pfem.scenes.mill.driver import schedule
     rim = schedule(case)["omega_rad_s"] * 0.5 * case.mill.diameter
     return np.linalg.norm(velocity[triangles].mean(axis=1), axis=1) > rim
 

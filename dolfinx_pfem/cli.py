@@ -233,7 +233,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from dolfinx_pfem.scenes.silo_report import rereport
+    from dolfinx_pfem.scenes.silo.report import rereport
 
     summary = rereport(args.rundir)
     print(f"{args.rundir}: {summary['flow_pattern']}; stagnant fraction per layer "

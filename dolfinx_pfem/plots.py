@@ -90,7 +90,7 @@ def _wall_pressure_figure(path, case, profiles, summary):
     fig, ax = plt.subplots(figsize=(5.5, 6))
     t, z, wall, material = profiles[-1]
     depth = np.clip(height - z, 0.0, None)
-    from dolfinx_pfem.scenes.silo import janssen_wall_pressure
+    from dolfinx_pfem.scenes.silo.driver import janssen_wall_pressure
 
     mu, hydraulic_radius = summary["wall_friction"], summary["hydraulic_radius_m"]
     ax.plot(wall / 1e3, z, "b.-", label="wall pressure (contact pressure)")
@@ -143,8 +143,8 @@ def volume_unit(case) -> str:
 def silo_discharge(outdir: Path, case, history, profiles, summary) -> list[str]:
     """Figures of the discharge (rank 0 draws): the whole silo's discharged volume against the Beverloo band,
     maximum velocity (paper Fig. 8), and wall and material pressure along the wall at the opening and during the
-    flow (Fig. 10). `history` rows are the solved domain's (`silo_report.symmetry_copies` of it make the silo)."""
-    from dolfinx_pfem.scenes.silo_report import symmetry_copies
+    flow (Fig. 10). `history` rows are the solved domain's (`scenes.silo.report.symmetry_copies` of it make the silo)."""
+    from dolfinx_pfem.scenes.silo.report import symmetry_copies
 
     opening = case.silo.outlet_open_time
     after = [row for row in history if row["time_s"] >= opening - 1e-9]
@@ -209,7 +209,7 @@ def silo_markers(outdir: Path, case, volumes, positions, snapshots) -> list[str]
     """Marker layers at the snapshot volumes (paper Figs. 3, 5, 6: 1, 5, 10, 15, 17, 20 m³ of 20 m³); rank 0.
 
     `volumes` (T,) the whole silo's discharged volume per output row, `positions` (T, levels, per level, 2),
-    `snapshots` [(target volume, row)] from `silo_report.snapshot_indices`. The initial heights of the 2nd and
+    `snapshots` [(target volume, row)] from `scenes.silo.report.snapshot_indices`. The initial heights of the 2nd and
     4th levels are drawn dotted red, as in the paper.
     """
     if not snapshots:

@@ -202,7 +202,7 @@ def last_wall_profile(outdir: Path):
     """(heights m, wall pressure Pa, material pressure Pa) of the last output time of `wall_pressure.csv`."""
     import numpy as np
 
-    from dolfinx_pfem.scenes.silo_report import read_table
+    from dolfinx_pfem.scenes.silo.report import read_table
 
     table = read_table(Path(outdir) / "wall_pressure.csv")
     last = table["time_s"] == np.nanmax(table["time_s"])
@@ -215,7 +215,7 @@ def marker_lines(outdir: Path, model: str):
     """Marker positions of the first and last output times of `markers.csv`: two arrays (levels, per level, 2)
     (NaN for markers that have left), and the whole silo's discharged volume at the last time, m³ (per metre of
     slot length for `model` plane_strain: twice the solved half's)."""
-    from dolfinx_pfem.scenes.silo_report import read_markers, symmetry_copies
+    from dolfinx_pfem.scenes.silo.report import read_markers, symmetry_copies
 
     _, volumes, positions = read_markers(Path(outdir) / "markers.csv")
     return positions[0], positions[-1], symmetry_copies(model) * float(volumes[-1])
@@ -266,7 +266,7 @@ def headline(study: Study, value: float, case, summary: dict | None, outdir: Pat
         row = {"outlet_radius_mm": 1000 * value / 2, **row}
     confinement = summary.get("confinement") or {}
     if study.stage == "mill":
-        from dolfinx_pfem.scenes.mill_report import study_row
+        from dolfinx_pfem.scenes.mill.report import study_row
 
         row.update(study_row(summary))
     elif study.stage == "discharge":

@@ -1,7 +1,7 @@
 """The combined figures of a parameter study (`dolfinx_pfem.studies`), written on rank 0 with Matplotlib (Agg).
 
 One job: from the study's finished runs (their summaries and tables), draw the figures the study's stage calls
-for: the mill's through `scenes.mill_report`; a discharge's marker layers, stagnant fractions and flow rate
+for: the mill's through `scenes.mill.report`; a discharge's marker layers, stagnant fractions and flow rate
 against Beverloo's band; a confinement's wall-pressure profiles against the hydrostatic line or Janssen's law.
 Matplotlib, NumPy and the scenes are imported when a figure is drawn.
 """
@@ -34,7 +34,7 @@ def study_figures(study: Study, outdir: Path, results) -> list[str]:
     if not done:
         return []
     if study.stage == "mill":
-        from dolfinx_pfem.scenes.mill_report import rods_figures, speed_figures
+        from dolfinx_pfem.scenes.mill.report import rods_figures, speed_figures
 
         runs = [(value, summary, rundir) for _, value, _, summary, rundir in done]
         if study.key == "mill.rods":
@@ -94,7 +94,7 @@ def _level_heights(case, summary) -> list[float]:
     heights = summary.get("marker_heights_m") if summary else None
     if isinstance(heights, list) and len(heights) == level_count(case):
         return [float(h) for h in heights]
-    from dolfinx_pfem.scenes.silo import marker_levels
+    from dolfinx_pfem.scenes.silo.driver import marker_levels
 
     return marker_levels(case)
 
@@ -141,7 +141,7 @@ def _flow_rate_figure(study, outdir, done) -> str:
     import numpy as np
 
     from dolfinx_pfem.plots import volume_unit
-    from dolfinx_pfem.scenes import silo
+    from dolfinx_pfem.scenes.silo import driver as silo
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
     rates = [number_at(summary, "volume_flow_rate_m3_s") for _, _, _, summary, _ in done]
@@ -177,7 +177,7 @@ def _wall_profiles_figure(study, outdir, done) -> str:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from dolfinx_pfem.scenes.silo import janssen_wall_pressure
+    from dolfinx_pfem.scenes.silo.driver import janssen_wall_pressure
 
     fig, ax = plt.subplots(figsize=(6.5, 6.5))
     colours = plt.cm.viridis(np.linspace(0.0, 0.85, len(done)))

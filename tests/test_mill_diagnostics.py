@@ -9,7 +9,7 @@ from dolfinx import mesh as dmesh
 from mpi4py import MPI
 
 from dolfinx_pfem import material as mat
-from dolfinx_pfem.scenes.mill import rigid_bulk_plastic_share
+from dolfinx_pfem.scenes.mill.driver import rigid_bulk_plastic_share
 from dolfinx_pfem.solver import MixedStep
 from dolfinx_pfem.tools import mill_tools
 

@@ -15,7 +15,7 @@ from dolfinx_pfem import scenes
 from dolfinx_pfem.config import load_case
 from dolfinx_pfem.errors import ConfigError
 from dolfinx_pfem.meshing import initial
-from dolfinx_pfem.scenes import mill, mill_report
+from dolfinx_pfem.scenes.mill import driver as mill, report as mill_report
 from dolfinx_pfem.solver import step_towards
 from dolfinx_pfem.tools import Drum
 

@@ -4,7 +4,7 @@ checked on constructed marker layers and wall-pressure tables with known answers
 import numpy as np
 import pytest
 
-from dolfinx_pfem.scenes import silo_report
+from dolfinx_pfem.scenes.silo import report as silo_report
 
 R = 2.0
 AREA = np.pi * R**2

@@ -15,7 +15,7 @@ import pytest
 from mpi4py import MPI
 
 from dolfinx_pfem import scenes
-from dolfinx_pfem.scenes import silo_report
+from dolfinx_pfem.scenes.silo import report as silo_report
 from dolfinx_pfem.config import case_to_toml, load_case
 
 # Filled over 0.15 s, then 0.15 s to settle before the gate opens at 0.3 s.
@@ -30,7 +30,7 @@ def _discharge_of_half_a_slot_silo(model):
     from types import SimpleNamespace
 
     from dolfinx_pfem.pfem import VolumeLedger
-    from dolfinx_pfem.scenes import silo
+    from dolfinx_pfem.scenes.silo import driver as silo
 
     case = load_case("silo-quick", TINY + [f"case.model={model}", "material.density=2000.0"])
     times = 0.3 + 0.05 * np.arange(9)
@@ -62,7 +62,7 @@ def test_beverloo_bands_of_the_slot_and_the_circular_outlet():
     C 1.0-1.1, k 1.4-2.9: 1.0 · 3.1321 · 0.2023^{3/2} = 0.28499 to 1.1 · 3.1321 · 0.2218^{3/2} = 0.35989 m³ s⁻¹ m⁻¹.
     Circular, C √g (D − k d)^{5/2} with C 0.45-0.65, k 0-1.5: 0.45 · 3.1321 · 0.2205^{5/2} = 0.032179 to
     0.65 · 3.1321 · 0.24^{5/2} = 0.057448 m³/s."""
-    from dolfinx_pfem.scenes.silo import beverloo_band
+    from dolfinx_pfem.scenes.silo.driver import beverloo_band
 
     assert beverloo_band(0.24, 9.81, axisymmetric=False) == pytest.approx((0.28499, 0.35989), rel=1e-4)
     assert beverloo_band(0.24, 9.81, axisymmetric=True) == pytest.approx((0.032179, 0.057448), rel=1e-4)

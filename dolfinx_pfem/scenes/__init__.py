@@ -14,7 +14,8 @@ from pathlib import Path
 from dolfinx_pfem.errors import ConfigError
 
 #: scene name -> driver module; scenes named in the case schema but absent here are not built yet.
-DRIVERS = {"silo": "dolfinx_pfem.scenes.silo", "column": "dolfinx_pfem.scenes.column", "mill": "dolfinx_pfem.scenes.mill"}
+DRIVERS = {"silo": "dolfinx_pfem.scenes.silo.driver", "column": "dolfinx_pfem.scenes.column.driver",
+           "mill": "dolfinx_pfem.scenes.mill.driver"}
 
 
 def _driver(case):

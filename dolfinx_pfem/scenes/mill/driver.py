@@ -47,7 +47,7 @@ from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.particle_state import gather_state
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
-from dolfinx_pfem.scenes import mill_report
+from dolfinx_pfem.scenes.mill import report
 from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
 from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
 from dolfinx_pfem.rods import RodSystem
@@ -245,7 +245,7 @@ class TumblingCharge(Scene):
 
 def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: TumblingCharge, plan: dict,
            stopped_because: str | None) -> dict:
-    """The summary (the steady revolution's analysis, `mill_report`) and the figures; writes summary.json. A run
+    """The summary (the steady revolution's analysis, `report`) and the figures; writes summary.json. A run
     that ended before its end time (a stop signal) says why in `stopped_because`."""
     comm, mill, step, system = domain.comm, case.mill, domain.step, scene.system
     volume = step.volume()
@@ -257,15 +257,15 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
                "rest_level_m": scene.rest_level, "rest_centroid_distance_m": float(np.hypot(*scene.rest_centroid)),
                "volume_change_rel": domain.ledger.material_change(volume) / initial_volume,
                "volume_drift_rel": volume / initial_volume - 1.0,
-               "volume_merged_rel": sum(report.volume_merged for report in domain.reports) / initial_volume,
-               "volume_compacted_rel": sum(report.volume_compacted for report in domain.reports) / initial_volume,
-               "volume_torn_rel": sum(report.volume_torn for report in domain.reports) / initial_volume,
+               "volume_merged_rel": sum(r.volume_merged for r in domain.reports) / initial_volume,
+               "volume_compacted_rel": sum(r.volume_compacted for r in domain.reports) / initial_volume,
+               "volume_torn_rel": sum(r.volume_torn for r in domain.reports) / initial_volume,
                "volume_ledger": domain.ledger.as_dict(volume)}
     summary["rods"] = len(scene.rods)
     summary["rods_mass_kg"] = scene.rods_mass
     summary["rods_wall_penetration_rel"] = system.wall_penetration_rel if system else 0.0
     summary["rods_overlap_m"] = system.overlap if system else 0.0
-    summary.update(mill_report.steady_revolution(scene.history, plan, mill.lifters, scene.mass + scene.rods_mass,
+    summary.update(report.steady_revolution(scene.history, plan, mill.lifters, scene.mass + scene.rods_mass,
                                                  case.gravity, summary["rest_centroid_distance_m"]))
     summary["max_penetration_m"] = max((row["max_penetration_m"] for row in scene.history), default=0.0)
     summary["wall_time_s"] = loop.wall_time()
@@ -275,7 +275,7 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     figures = []
     if case.output.figures and scene.history and comm.rank == 0:
-        figures = mill_report.figures(outdir, case, scene.history, scene.snapshots, summary)
+        figures = report.figures(outdir, case, scene.history, scene.snapshots, summary)
     summary["figures"] = comm.bcast(figures, root=0)
     write_summary(comm, outdir / "summary.json", summary)
     step.destroy()

@@ -16,7 +16,7 @@ measures and checks against theory:
 
 Then the gate opens and the fill discharges through the outlet, remeshed by PFEM; material that falls
 below the outlet leaves through a sink, tracked by the volume ledger. Passive markers on horizontal
-levels show the flow pattern; `silo_report` turns the run's files into the discharge results
+levels show the flow pattern; `report` turns the run's files into the discharge results
 (stagnant fraction per level, the bottom pressure rise) and the flow-pattern figures. The steady flow
 rate is compared with Beverloo's law: Q = C √g (D − k d)^{5/2} for the circular outlet, and the
 2-D law W = C ρ_b √g (D − k d)^{3/2} per metre of slot length for the slot of full width D.
@@ -24,7 +24,7 @@ rate is compared with Beverloo's law: Q = C √g (D − k d)^{5/2} for the circu
 Whole silo. The tables (`timeseries.csv`, `markers.csv`, `wall_pressure.csv`) hold the solved
 domain: in plane strain that is the half x ≥ 0 of the slot silo (symmetry at x = 0), per metre of
 depth. `summary.json` reports the whole silo in both models: its volumes, forces and flow rates are
-`silo_report.symmetry_copies` (2 in plane strain) times the solved domain's, per metre of slot
+`report.symmetry_copies` (2 in plane strain) times the solved domain's, per metre of slot
 length in plane strain (`solved_share_of_silo` records the factor's inverse); ratios are the same
 for either.
 
@@ -45,7 +45,7 @@ from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.remesh import Box, SizeField
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
-from dolfinx_pfem.scenes import silo_report
+from dolfinx_pfem.scenes.silo import report
 from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
 from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
 from dolfinx_pfem.solver import DirichletCondition, MixedStep
@@ -190,11 +190,11 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     history, profiles, confinement = scene.history, scene.profiles, scene.confinement
     summary = {"scene": "silo", "model": case.model, "time_s": loop.t, "steps": loop.steps,
                "nodes": step.node_count(), "remeshes": len(domain.reports), "stopped_because": stopped_because,
-               "solved_share_of_silo": 1.0 / silo_report.symmetry_copies(case.model)}
+               "solved_share_of_silo": 1.0 / report.symmetry_copies(case.model)}
     summary["confinement"] = confinement
     summary.update(discharge_summary(case, domain, history))
     if confinement is not None:
-        summary.update(comm.bcast(silo_report.discharge_report(outdir, case) if comm.rank == 0 else None, root=0))
+        summary.update(comm.bcast(report.discharge_report(outdir, case) if comm.rank == 0 else None, root=0))
     summary["not_modelled"] = []
     summary["wall_time_s"] = loop.wall_time()
     summary["resumed_from_s"] = loop.resumed_from
@@ -207,7 +207,7 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
                                          [p for p in profiles if p[0] <= opening], confinement)
         if comm.rank == 0:
             figures += plots.silo_discharge(outdir, case, history, profiles, summary)
-            figures += silo_report.discharge_figures(outdir, case)
+            figures += report.discharge_figures(outdir, case)
         figures = comm.bcast(figures, root=0)
     summary["figures"] = figures
     write_summary(comm, outdir / "summary.json", summary)
@@ -230,7 +230,7 @@ def discharge_summary(case: Case, domain: PfemDomain, history: list[dict]) -> di
     volume flow rate (linear fit over the second half of the discharge), m³/s, and mass flow rate, kg/s, the
     Beverloo band for the outlet, m³/s and kg/s, the volume ledger, m³. `history` rows are the solved domain's."""
     silo = case.silo
-    copies = silo_report.symmetry_copies(case.model)
+    copies = report.symmetry_copies(case.model)
     ledger = domain.ledger
     volume = domain.step.volume()
     after = [row for row in history if row["time_s"] > silo.outlet_open_time + 1e-9]
@@ -321,7 +321,7 @@ def confinement_summary(case, step, history, profiles, volume0, comm) -> dict:
     lateral_ratio = float(sums[0] / sums[1]) if sums[1] != 0 else float("nan")
     friction = case.silo.wall_friction
     hydraulic_radius = 0.5 * radius if case.model == "axisymmetric" else radius
-    copies = silo_report.symmetry_copies(case.model)
+    copies = report.symmetry_copies(case.model)
     summary = {
         "scene": "silo",
         "stage": "confinement (outlet closed)",
