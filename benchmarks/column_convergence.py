@@ -25,6 +25,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from dolfinx_pfem.analytic import collapse_runout
 from record import write_record
 from refinement import refinement_table
 
@@ -38,8 +39,8 @@ KRATOS_MU_I_AT_2 = {0.005: 2.80, 0.0025: 2.85}
 
 
 def lube_runout(aspect: float) -> float:
-    """ΔL/L0 of Lube et al.'s quasi-2-D columns: 1.2 a."""
-    return 1.2 * aspect
+    """ΔL/L0 of Lube et al.'s quasi-2-D columns: 1.2 a (the low end of `analytic.collapse_runout`'s band)."""
+    return collapse_runout(aspect, axisymmetric=False)["low"]
 
 
 def run_one(law: str, aspect: float, size: float, amplitude: float, workdir: Path, reuse: bool) -> dict:

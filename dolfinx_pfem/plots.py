@@ -90,7 +90,7 @@ def _wall_pressure_figure(path, case, profiles, summary):
     fig, ax = plt.subplots(figsize=(5.5, 6))
     t, z, wall, material = profiles[-1]
     depth = np.clip(height - z, 0.0, None)
-    from dolfinx_pfem.scenes.silo.driver import janssen_wall_pressure
+    from dolfinx_pfem.analytic import janssen_wall_pressure
 
     mu, hydraulic_radius = summary["wall_friction"], summary["hydraulic_radius_m"]
     ax.plot(wall / 1e3, z, "b.-", label="wall pressure (contact pressure)")

@@ -228,11 +228,13 @@ def hydrostatic_deviation(z, pressure, rho_g: float, height: float, bottom_share
     NaN without such nodes."""
     import numpy as np
 
+    from dolfinx_pfem.analytic import hydrostatic_pressure
+
     z, pressure = np.asarray(z, dtype=float), np.asarray(pressure, dtype=float)
     keep = np.isfinite(pressure) & (z > bottom_share * height) & (z < top_share * height)
     if not keep.any() or height <= 0:
         return float("nan"), float("nan")
-    dev = (pressure[keep] - rho_g * np.clip(height - z[keep], 0.0, None)) / (rho_g * height)
+    dev = (pressure[keep] - hydrostatic_pressure(height - z[keep], rho_g)) / (rho_g * height)
     return float(np.sqrt(np.mean(dev**2))), float(np.max(np.abs(dev)))
 
 

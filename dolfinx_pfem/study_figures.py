@@ -141,15 +141,15 @@ def _flow_rate_figure(study, outdir, done) -> str:
     import numpy as np
 
     from dolfinx_pfem.plots import volume_unit
-    from dolfinx_pfem.scenes.silo import driver as silo
+    from dolfinx_pfem import analytic
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
     rates = [number_at(summary, "volume_flow_rate_m3_s") for _, _, _, summary, _ in done]
     case0 = done[0][2]
     axisymmetric = case0.model == "axisymmetric"
-    beverloo_band = silo.beverloo_band
-    (c_low, c_high), (k_low, k_high) = ((silo.BEVERLOO_CIRCULAR_C, silo.BEVERLOO_CIRCULAR_K) if axisymmetric
-                                        else (silo.BEVERLOO_SLOT_C, silo.BEVERLOO_SLOT_K))
+    beverloo_band = analytic.beverloo_band
+    (c_low, c_high), (k_low, k_high) = ((analytic.BEVERLOO_CIRCULAR_C, analytic.BEVERLOO_CIRCULAR_K)
+                                        if axisymmetric else (analytic.BEVERLOO_SLOT_C, analytic.BEVERLOO_SLOT_K))
     if study.key == "silo.outlet_diameter":
         diameters = np.array([value for _, value, *_ in done])
         grid = np.linspace(0.8 * diameters.min(), 1.2 * diameters.max(), 60)
@@ -177,7 +177,7 @@ def _wall_profiles_figure(study, outdir, done) -> str:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from dolfinx_pfem.scenes.silo.driver import janssen_wall_pressure
+    from dolfinx_pfem.analytic import hydrostatic_pressure, janssen_wall_pressure
 
     fig, ax = plt.subplots(figsize=(6.5, 6.5))
     colours = plt.cm.viridis(np.linspace(0.0, 0.85, len(done)))
@@ -192,7 +192,7 @@ def _wall_profiles_figure(study, outdir, done) -> str:
             rms, _ = hydrostatic_deviation(z, wall, rho_g, height)
             ax.plot(wall / 1e3, z, ".-", color=colour, ms=3,
                     label=f"{_value_text(study, value)}: RMS dev. {100 * rms:.2g} % of ρgH")
-            ax.plot(rho_g * np.clip(height - z, 0.0, None) / 1e3, z, ":", color=colour, lw=1)
+            ax.plot(hydrostatic_pressure(height - z, rho_g) / 1e3, z, ":", color=colour, lw=1)
         else:
             K = number_at(confinement, "lateral_pressure_ratio")
             mu = case.silo.wall_friction

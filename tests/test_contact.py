@@ -12,6 +12,7 @@ import pytest
 from mpi4py import MPI
 
 from dolfinx_pfem import material as mat
+from dolfinx_pfem.analytic import janssen_wall_pressure
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.to_dolfinx import to_dolfinx_mesh
 from dolfinx_pfem.solver import DirichletCondition, MixedStep, TimeControl, advance
@@ -154,12 +155,6 @@ def wall_penetration(step, radius: float) -> float:
     return step.comm.allreduce(max(float(step.msh.geometry.x[:, 0].max()) - radius, 0.0), op=MPI.MAX)
 
 
-def janssen(z, height: float, diameter: float, k: float, friction: float):
-    """Janssen's wall pressure (ρ g D/4μ)(1 − exp(−4μK(H − z)/D)), Pa."""
-    asymptote = DENSITY * GRAVITY * diameter / (4.0 * friction)
-    return asymptote * (1.0 - np.exp(-4.0 * friction * k * (height - z) / diameter))
-
-
 def test_filled_silo_wall_pressure_follows_janssen():
     """Wall friction μ = 0.6, Impl-Ex (the scheme the scenes run), 0.07 m cells: above z = D/2 (the floor's zone of
     influence) the wall's contact pressure follows Janssen's p_w with K the simulation's own σ_rr/σ_zz next to the
@@ -175,7 +170,8 @@ def test_filled_silo_wall_pressure_follows_janssen():
     upper = (z > 0.5 * diameter) & (z < height - 0.5 * size)
 
     def rms(friction):
-        return np.sqrt(np.mean((pressure[upper] - janssen(z[upper], height, diameter, k, friction)) ** 2)) / asymptote
+        janssen = janssen_wall_pressure(height - z[upper], DENSITY * GRAVITY, k, friction, 0.25 * diameter)
+        return np.sqrt(np.mean((pressure[upper] - janssen) ** 2)) / asymptote
 
     fractions = np.linspace(0.5, 1.2, 71)
     fits = np.array([rms(fraction * mu) for fraction in fractions])
@@ -193,7 +189,7 @@ def test_frictionless_silo_wall_pressure_is_k_rho_g_depth():
     radius, size = 0.5, 0.1
     step = filled_silo("implex", 0.0, size)
     z, pressure, k, height = wall_profile(step, radius, size)
-    hydrostatic = k * DENSITY * GRAVITY * (height - z)
+    hydrostatic = janssen_wall_pressure(height - z, DENSITY * GRAVITY, k, 0.0, 0.5 * radius)
     upper = (z > radius) & (z < height - 0.5 * size)
     rms = np.sqrt(np.mean((pressure[upper] - hydrostatic[upper]) ** 2)) / (k * DENSITY * GRAVITY * height)
     assert k == pytest.approx(0.798, rel=0.01)

@@ -57,17 +57,6 @@ def test_plane_strain_summary_reports_the_whole_slot_silo():
     assert revolved["discharged_volume_m3"] == pytest.approx(0.008, rel=1e-12)
 
 
-def test_beverloo_bands_of_the_slot_and_the_circular_outlet():
-    """D = 0.24 m, d = 13 mm, g = 9.81 m/s², by hand. Slot (per metre of slot length), C √g (D − k d)^{3/2} with
-    C 1.0-1.1, k 1.4-2.9: 1.0 · 3.1321 · 0.2023^{3/2} = 0.28499 to 1.1 · 3.1321 · 0.2218^{3/2} = 0.35989 m³ s⁻¹ m⁻¹.
-    Circular, C √g (D − k d)^{5/2} with C 0.45-0.65, k 0-1.5: 0.45 · 3.1321 · 0.2205^{5/2} = 0.032179 to
-    0.65 · 3.1321 · 0.24^{5/2} = 0.057448 m³/s."""
-    from dolfinx_pfem.scenes.silo.driver import beverloo_band
-
-    assert beverloo_band(0.24, 9.81, axisymmetric=False) == pytest.approx((0.28499, 0.35989), rel=1e-4)
-    assert beverloo_band(0.24, 9.81, axisymmetric=True) == pytest.approx((0.032179, 0.057448), rel=1e-4)
-
-
 # The implicit scheme's stick/slip path under MPI depends on round-off (MUMPS): identical `mpirun -n 2` runs gave
 # floor + wall = 0.9994, 1.0145 and 0.978 of the weight (still settling at 0.3 s), so it is checked serially only.
 @pytest.mark.parametrize("scheme", ["implex", pytest.param("implicit", marks=pytest.mark.serial)])

@@ -141,7 +141,7 @@ def test_mini_friction_study_with_a_discharge(shared_tmp):
     assert [float(r["b1"]) for r in rows] == [0.85, 1.0]
     for row in rows:
         assert float(row["volume_flow_rate_m3_s"]) > 0 and float(row["discharged_volume_m3"]) > 0
-        # Beverloo for the 0.24 m circular outlet, by hand (test_silo_scene.py): 0.032179-0.057448 m³/s.
+        # Beverloo for the 0.24 m circular outlet, by hand (test_analytic.py): 0.032179-0.057448 m³/s.
         assert (float(row["beverloo_low_m3_s"]), float(row["beverloo_high_m3_s"])) == \
             pytest.approx((0.032179, 0.057448), rel=1e-4)
         run = json.loads((out / f"b1-{float(row['b1']):.2f}" / "summary.json").read_text())   # the table: 6 digits

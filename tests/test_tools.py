@@ -499,8 +499,7 @@ def test_points_shapes_and_vectorised_speed():
     assert time.perf_counter() - start < 2.0
 
 
-def test_critical_speed_and_scene_builders():
-    """ω_c = √(g/r) for the lab mill (8.31 rad/s); the silo set in a mirrored plane-strain section has walls at ±R."""
-    assert T.critical_speed(0.142) == pytest.approx(math.sqrt(9.81 / 0.142))
+def test_scene_builders():
+    """The silo set in a mirrored plane-strain section has walls at ±R."""
     silo = T.silo_tools(4.2, 0.48, 0.04, 0.5, 0.6, mirrored=True)
     np.testing.assert_allclose(silo[0].distance([[-2.0, 1.0], [2.0, 1.0]]), [0.1, 0.1], atol=1e-12)

@@ -47,7 +47,7 @@ importable from this package.
 """
 
 from dolfinx_pfem.tools.base import GRAVITY, Tool
-from dolfinx_pfem.tools.builders import critical_speed, mill_tools, silo_tools
+from dolfinx_pfem.tools.builders import mill_tools, silo_tools
 from dolfinx_pfem.tools.disk import Disk, RigidState
 from dolfinx_pfem.tools.drum import Drum
 from dolfinx_pfem.tools.motion import Motion, Ramp
@@ -55,4 +55,4 @@ from dolfinx_pfem.tools.shapes import CylinderWall, Gate, OutletFloor, Plane, Po
 from dolfinx_pfem.tools.toolset import ToolSet
 
 __all__ = ["GRAVITY", "Ramp", "Motion", "Tool", "Plane", "CylinderWall", "Polygon", "OutletFloor", "Gate",
-           "SiloBottom", "Drum", "RigidState", "Disk", "ToolSet", "critical_speed", "silo_tools", "mill_tools"]
+           "SiloBottom", "Drum", "RigidState", "Disk", "ToolSet", "silo_tools", "mill_tools"]

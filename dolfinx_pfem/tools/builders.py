@@ -1,19 +1,11 @@
-"""The scenes' tool sets: the silo's wall, floor and gate, the mill's drum; and the mill's critical speed."""
+"""The scenes' tool sets: the silo's wall, floor and gate, the mill's drum."""
 
 from __future__ import annotations
 
-import math
-
-from dolfinx_pfem.tools.base import GRAVITY
 from dolfinx_pfem.tools.drum import Drum
 from dolfinx_pfem.tools.motion import Ramp
 from dolfinx_pfem.tools.shapes import CylinderWall, SiloBottom
 from dolfinx_pfem.tools.toolset import ToolSet
-
-
-def critical_speed(radius: float, gravity: float = GRAVITY) -> float:
-    """Critical speed of a mill of inner radius r: ``ω_c = √(g / r)`` rad/s."""
-    return math.sqrt(gravity / radius)
 
 
 def silo_tools(diameter: float, outlet_diameter: float, outlet_edge_radius: float = 0.0,

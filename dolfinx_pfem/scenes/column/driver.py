@@ -45,7 +45,7 @@ runout's spread under a change of the first steps is ~1 %. Measured with the sli
 1.451, 1.474 at h = L0/30, volume −0.25 % (the material term of the ledger; the remeshes add 2e-15), the same
 numbers to 1e-13 under `mpirun -n 2`.
 
-Empirical runout for comparison (in the summary): quasi-2D collapses (Lube et al. 2005, Lajeunesse
+Empirical runout for comparison (in the summary, `analytic.collapse_runout`): quasi-2D collapses (Lube et al. 2005, Lajeunesse
 et al. 2005) give (L∞ − L0)/L0 ≈ 1.2 a … 1.6 a for an aspect ratio a = H0/L0 below ~1.8;
 axisymmetric ones (Lube et al. 2004, Lajeunesse et al. 2004) ΔR/R0 ≈ 1.24 a for a < 1.7. These are
 laws for real grains on a rough bed; the continuum's runout depends on b1 and μ, and is reported,
@@ -61,6 +61,7 @@ import numpy as np
 from dolfinx import cpp as dcpp
 from mpi4py import MPI
 
+from dolfinx_pfem.analytic import collapse_runout
 from dolfinx_pfem.config import Case
 from dolfinx_pfem.errors import ConfigError, SimulationError
 from dolfinx_pfem.io import write_summary
@@ -86,16 +87,6 @@ MIN_ELEMENTS_ACROSS = 4
 def rest_window(case: Case) -> float:
     """Simulated time (s) the kinetic energy must stay below `REST_FRACTION` of its peak to call it rest."""
     return max(REST_OUTPUTS * case.output.every, math.sqrt(case.column.height / case.gravity))
-
-
-def empirical_runout(case: Case) -> dict:
-    """The granular-collapse literature's normalised runout for this aspect ratio (laws valid at small a)."""
-    a = case.column.height / case.column.width
-    if case.model == "axisymmetric":
-        return {"law": "Lube et al. 2004 / Lajeunesse et al. 2004 (axisymmetric): dR/R0 = 1.24 a for a < 1.7",
-                "aspect_ratio": a, "low": 1.24 * a, "high": 1.24 * a, "valid": a < 1.7}
-    return {"law": "Lube et al. 2005 / Lajeunesse et al. 2005 (quasi-2D): (Linf - L0)/L0 = 1.2 a ... 1.6 a "
-                   "for a < ~1.8", "aspect_ratio": a, "low": 1.2 * a, "high": 1.6 * a, "valid": a < 1.8}
 
 
 def validate(case: Case) -> None:
@@ -311,7 +302,7 @@ def collapse_summary(case, domain, history, t, steps, initial_nodes, state, stop
         "runout_normalised": (front - col.width) / col.width,
         "final_height_m": top,
         "final_height_over_initial": top / col.height,
-        "empirical_runout_normalised": empirical_runout(case),
+        "empirical_runout_normalised": collapse_runout(col.height / col.width, case.model == "axisymmetric"),
         "volume_change_rel": (volume - ledger.initial) / ledger.initial,
         "volume_ledger": ledger.as_dict(volume),
         "weight_n": weight,

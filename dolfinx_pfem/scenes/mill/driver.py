@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
+from dolfinx_pfem.analytic import critical_speed
 from dolfinx_pfem.config import Case
 from dolfinx_pfem.errors import ConfigError
 from dolfinx_pfem.io import write_summary
@@ -51,7 +52,7 @@ from dolfinx_pfem.scenes.mill import report
 from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
 from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
 from dolfinx_pfem.rods import RodSystem
-from dolfinx_pfem.tools import Disk, ToolSet, critical_speed, mill_tools
+from dolfinx_pfem.tools import Disk, ToolSet, mill_tools
 
 TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "drum_angle_rad", "drum_speed_rad_s", "torque_tractions_nm",
                       "torque_energy_nm", "torque_lever_arm_nm", "kinetic_energy_j", "internal_power_w",

@@ -6,7 +6,6 @@ Torques are the motor's driving torque, N·m for the full drum depth, counter-cl
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import matplotlib
@@ -15,6 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.tri import Triangulation  # noqa: E402
+
+from dolfinx_pfem.analytic import repose_torque  # noqa: E402
 
 TORQUES = {"torque_tractions_nm": "contact tractions", "torque_energy_nm": "energy balance",
            "torque_lever_arm_nm": "lever arm M g x_cm"}
@@ -76,7 +77,7 @@ def steady_revolution(history: list[dict], plan: dict, lifters: int, mass: float
     tractions = means["torque_tractions_nm"]
     power = _time_mean(t, column["torque_tractions_nm"] * column["drum_speed_rad_s"])
     repose = _time_mean(t, column["repose_angle_deg"])
-    repose_torque = mass * gravity * rest_centroid_distance * math.sin(math.radians(repose))
+    torque_repose = repose_torque(mass, gravity, rest_centroid_distance, repose)
     period = dominant_period(t, column["torque_tractions_nm"])
     lifter_period = plan["period_s"] / lifters if lifters else float("nan")
     band, band_share = band_period(t, column["torque_tractions_nm"], lifter_period)
@@ -94,8 +95,8 @@ def steady_revolution(history: list[dict], plan: dict, lifters: int, mass: float
         "torque_std_nm": float(np.nanstd(column["torque_tractions_nm"])),
         "repose_angle_deg": repose,
         "rigid_bulk_plastic_share": rigid_share_mean,
-        "torque_repose_nm": repose_torque,
-        "power_repose_w": repose_torque * plan["omega_rad_s"],
+        "torque_repose_nm": torque_repose,
+        "power_repose_w": torque_repose * plan["omega_rad_s"],
         "torque_period_s": period,
         "lifter_period_s": lifter_period,
         "torque_period_over_lifter_period": period / lifter_period,

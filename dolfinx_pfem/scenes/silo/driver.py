@@ -18,8 +18,8 @@ Then the gate opens and the fill discharges through the outlet, remeshed by PFEM
 below the outlet leaves through a sink, tracked by the volume ledger. Passive markers on horizontal
 levels show the flow pattern; `report` turns the run's files into the discharge results
 (stagnant fraction per level, the bottom pressure rise) and the flow-pattern figures. The steady flow
-rate is compared with Beverloo's law: Q = C √g (D − k d)^{5/2} for the circular outlet, and the
-2-D law W = C ρ_b √g (D − k d)^{3/2} per metre of slot length for the slot of full width D.
+rate is compared with Beverloo's law (`analytic.beverloo_band`): Q = C √g (D − k d)^{5/2} for the circular
+outlet, and the 2-D law W = C ρ_b √g (D − k d)^{3/2} per metre of slot length for the slot of full width D.
 
 Whole silo. The tables (`timeseries.csv`, `markers.csv`, `wall_pressure.csv`) hold the solved
 domain: in plane strain that is the half x ≥ 0 of the slot silo (symmetry at x = 0), per metre of
@@ -40,6 +40,7 @@ import numpy as np
 from mpi4py import MPI
 
 from dolfinx_pfem import plots
+from dolfinx_pfem.analytic import beverloo_band, janssen_wall_pressure
 from dolfinx_pfem.config import Case
 from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
@@ -57,20 +58,6 @@ TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "kinetic_energy_j", "max_veloci
 WALL_PRESSURE_COLUMNS = ["time_s", "height_m", "wall_pressure_pa", "material_pressure_pa"]
 MARKER_COLUMNS = ["time_s", "discharged_volume_m3", "level", "index", "x_m", "y_m"]
 MARKERS_PER_LEVEL = 41
-
-#: Grain diameter d of the Beverloo bands, m.
-BEVERLOO_GRAIN_M = 0.013
-#: Beverloo's circular orifice, Q = C √g (D − k d)^{5/2}: the discharge coefficient C and the empty-annulus
-#: factor k over the ranges reported for cohesionless grains (Beverloo, Leniger & van de Velde, Chem. Eng. Sci.
-#: 15 (1961) 260; C ≈ 0.58, k ≈ 1.4 the usual fit).
-BEVERLOO_CIRCULAR_C = (0.45, 0.65)
-BEVERLOO_CIRCULAR_K = (0.0, 1.5)
-#: The 2-D law of a long slot of width D, W = C ρ_b √g (D − k d)^{3/2} per metre of slot length: C = 1.03 with
-#: k = 2.9 is the slot fit of Myers & Sellers (1978) as given in Nedderman, Statics and Kinematics of Granular
-#: Materials (1992), ch. 10; the band spans C 1.0-1.1 and k from Beverloo's 1.4 to that fit's 2.9.
-BEVERLOO_SLOT_C = (1.0, 1.1)
-BEVERLOO_SLOT_K = (1.4, 2.9)
-
 
 def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     """Fill the silo, let it settle behind the closed gate, open the gate and discharge; returns the summary.
@@ -257,20 +244,6 @@ def discharge_summary(case: Case, domain: PfemDomain, history: list[dict]) -> di
     }
 
 
-def beverloo_band(outlet_diameter: float, gravity: float, axisymmetric: bool, grain: float = BEVERLOO_GRAIN_M):
-    """Beverloo's volume flow rate over its coefficient ranges, (low, high): for the circular outlet of diameter
-    D, Q = C √g (D − k d)^{5/2}, m³/s, C and k over BEVERLOO_CIRCULAR_C, _K; for the slot of full width D (plane
-    strain), the 2-D law's W/ρ_b = C √g (D − k d)^{3/2}, m³ s⁻¹ per metre of slot length, over BEVERLOO_SLOT_C,
-    _K. `outlet_diameter` D and `grain` d in m, `gravity` g in m/s²."""
-    if axisymmetric:
-        coefficients, factors, exponent = BEVERLOO_CIRCULAR_C, BEVERLOO_CIRCULAR_K, 2.5
-    else:
-        coefficients, factors, exponent = BEVERLOO_SLOT_C, BEVERLOO_SLOT_K, 1.5
-    rates = [c * np.sqrt(gravity) * max(outlet_diameter - k * grain, 0.0) ** exponent
-             for c in coefficients for k in factors]
-    return float(min(rates)), float(max(rates))
-
-
 def wall_pressure_profile(step: MixedStep, radius: float, axisymmetric: bool):
     """Wall pressure (the contact pressure of the wall tool) and material pressure at the wall nodes, by height.
 
@@ -289,16 +262,6 @@ def wall_pressure_profile(step: MixedStep, radius: float, axisymmetric: bool):
     z, wall, material = (np.concatenate([g[i] for g in gathered]) for i in range(3))
     order = np.argsort(z)
     return z[order], wall[order], -material[order]
-
-
-def janssen_wall_pressure(depth, density_gravity: float, lateral_ratio: float, friction: float,
-                          hydraulic_radius: float):
-    """Janssen's wall pressure K σ_v at `depth` below the surface, Pa (compression positive); K ρ g depth for μ = 0."""
-    depth = np.clip(depth, 0.0, None)
-    if friction == 0.0:
-        return lateral_ratio * density_gravity * depth
-    asymptote = density_gravity * hydraulic_radius / friction
-    return asymptote * (1.0 - np.exp(-friction * lateral_ratio * depth / hydraulic_radius))
 
 
 def confinement_summary(case, step, history, profiles, volume0, comm) -> dict:
