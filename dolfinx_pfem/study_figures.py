@@ -1,7 +1,7 @@
 """The combined figures of a parameter study (`dolfinx_pfem.studies`), written on rank 0 with Matplotlib (Agg).
 
 One job: from the study's finished runs (their summaries and tables), draw the figures the study's stage calls
-for: the mill's through `scenes.mill.report`; a discharge's marker layers, stagnant fractions and flow rate
+for: the mill's through `scenes.mill.figures`; a discharge's marker layers, stagnant fractions and flow rate
 against Beverloo's band; a confinement's wall-pressure profiles against the hydrostatic line or Janssen's law.
 Matplotlib, NumPy and the scenes are imported when a figure is drawn.
 """
@@ -34,7 +34,7 @@ def study_figures(study: Study, outdir: Path, results) -> list[str]:
     if not done:
         return []
     if study.stage == "mill":
-        from dolfinx_pfem.scenes.mill.report import rods_figures, speed_figures
+        from dolfinx_pfem.scenes.mill.figures import rods_figures, speed_figures
 
         runs = [(value, summary, rundir) for _, value, _, summary, rundir in done]
         if study.key == "mill.rods":
@@ -68,7 +68,7 @@ def _markers_figure(study, outdir, done) -> str:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from dolfinx_pfem.plots import volume_unit
+    from dolfinx_pfem.scenes.silo.report import volume_unit
 
     silo = done[0][2].silo
     panel = max(1.3, 5.0 * (1.1 * 0.5 * silo.diameter) / (1.15 * silo.fill_height) + 0.35)  # equal-aspect panels
@@ -140,7 +140,7 @@ def _flow_rate_figure(study, outdir, done) -> str:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from dolfinx_pfem.plots import volume_unit
+    from dolfinx_pfem.scenes.silo.report import volume_unit
     from dolfinx_pfem import analytic
 
     fig, ax = plt.subplots(figsize=(6, 4.5))

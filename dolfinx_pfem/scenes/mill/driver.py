@@ -48,7 +48,7 @@ from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.particle_state import gather_state
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
-from dolfinx_pfem.scenes.mill import report
+from dolfinx_pfem.scenes.mill import figures, report
 from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
 from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
 from dolfinx_pfem.rods import RodSystem
@@ -274,10 +274,10 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     summary["resumed_from_s"] = loop.resumed_from
     summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
-    figures = []
+    drawn = []
     if case.output.figures and scene.history and comm.rank == 0:
-        figures = report.figures(outdir, case, scene.history, scene.snapshots, summary)
-    summary["figures"] = comm.bcast(figures, root=0)
+        drawn = figures.draw(outdir, case, scene.history, scene.snapshots, summary)
+    summary["figures"] = comm.bcast(drawn, root=0)
     write_summary(comm, outdir / "summary.json", summary)
     step.destroy()
     loop.finish()

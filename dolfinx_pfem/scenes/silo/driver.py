@@ -17,7 +17,7 @@ measures and checks against theory:
 Then the gate opens and the fill discharges through the outlet, remeshed by PFEM; material that falls
 below the outlet leaves through a sink, tracked by the volume ledger. Passive markers on horizontal
 levels show the flow pattern; `report` turns the run's files into the discharge results
-(stagnant fraction per level, the bottom pressure rise) and the flow-pattern figures. The steady flow
+(stagnant fraction per level, the bottom pressure rise), `figures` into the flow-pattern figures. The steady flow
 rate is compared with Beverloo's law (`analytic.beverloo_band`): Q = C √g (D − k d)^{5/2} for the circular
 outlet, and the 2-D law W = C ρ_b √g (D − k d)^{3/2} per metre of slot length for the slot of full width D.
 
@@ -39,14 +39,13 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from dolfinx_pfem import plots
 from dolfinx_pfem.analytic import beverloo_band, janssen_wall_pressure
 from dolfinx_pfem.config import Case
 from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.remesh import Box, SizeField
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
-from dolfinx_pfem.scenes.silo import report
+from dolfinx_pfem.scenes.silo import figures, report
 from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
 from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
 from dolfinx_pfem.solver import DirichletCondition, MixedStep
@@ -187,16 +186,16 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     summary["resumed_from_s"] = loop.resumed_from
     summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
-    figures = []
+    drawn = []
     if case.output.figures and confinement is not None:
         opening = silo.outlet_open_time + 1e-9
-        figures = plots.silo_confinement(outdir, case, step, [row for row in history if row["time_s"] <= opening],
-                                         [p for p in profiles if p[0] <= opening], confinement)
+        drawn = figures.confinement(outdir, case, step, [row for row in history if row["time_s"] <= opening],
+                                    [p for p in profiles if p[0] <= opening], confinement)
         if comm.rank == 0:
-            figures += plots.silo_discharge(outdir, case, history, profiles, summary)
-            figures += report.discharge_figures(outdir, case)
-        figures = comm.bcast(figures, root=0)
-    summary["figures"] = figures
+            drawn += figures.discharge(outdir, case, history, profiles, summary)
+            drawn += figures.from_run_files(outdir, case)
+        drawn = comm.bcast(drawn, root=0)
+    summary["figures"] = drawn
     write_summary(comm, outdir / "summary.json", summary)
     step.destroy()
     loop.finish()

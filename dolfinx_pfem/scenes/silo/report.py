@@ -57,6 +57,11 @@ def symmetry_copies(model: str) -> int:
     return 1 if model == "axisymmetric" else 2
 
 
+def volume_unit(case) -> str:
+    """Unit of the whole silo's volumes: m³, or m³ per metre of slot length (m³/m) in plane strain."""
+    return "m³" if case.model == "axisymmetric" else "m³/m"
+
+
 def cross_section(radius: float, axisymmetric: bool) -> float:
     """The whole silo's cross-section: π R², m², or the full width 2R, m² per metre of slot length, in plane
     strain."""
@@ -203,33 +208,6 @@ def discharge_report(outdir: Path, case) -> dict:
     return report
 
 
-def discharge_figures(outdir: Path, case) -> list[str]:
-    """Marker layers, marker trajectories, velocity fields at the snapshots and the revolved 3-D view of the last
-    snapshot, from the run's files (rank 0 only), labelled with the whole silo's discharged volume; returns the
-    written file names."""
-    from dolfinx_pfem import plots
-    from dolfinx_pfem.render3d import revolved_view
-
-    silo = case.silo
-    times, volumes, positions = read_markers(outdir / "markers.csv")
-    volumes = symmetry_copies(case.model) * volumes
-    opening = min(int(np.searchsorted(times, silo.outlet_open_time * (1 - 1e-9))), times.size - 1)
-    snapshots = snapshot_indices(volumes, opening) if volumes[-1] > volumes[opening] else []
-    names = plots.silo_markers(outdir, case, volumes, positions, snapshots)
-    names += plots.silo_marker_trajectories(outdir, case, positions, snapshots, opening)
-    files = snapshot_files(outdir)
-    if len(files) != times.size:        # no field snapshots (`[output] fields = false`) or an incomplete run
-        return names
-    fields = [(volumes[row], *read_snapshot(files[row])) for _, row in snapshots]
-    names += plots.silo_velocity_fields(outdir, case, fields)
-    vertices, triangles, speed = read_snapshot(files[-1])
-    title = f"{case.name}: t = {times[-1]:.3g} s, {volumes[-1]:.3g} {plots.volume_unit(case)} discharged"
-    view = revolved_view(outdir / "silo_3d.png", vertices, triangles, speed, "speed [m/s]",
-                         case.model == "axisymmetric", title,
-                         wall_radius=0.5 * silo.diameter, wall_height=silo.fill_height)
-    return names + ([view] if view else [])
-
-
 def rereport(outdir: Path) -> dict:
     """Recompute the discharge results and figures of a finished silo run in `outdir` from its files, and merge
     them into its summary.json (serial; the run's own figures stay). Returns the updated summary."""
@@ -247,7 +225,9 @@ def rereport(outdir: Path) -> dict:
         raise ConfigError(f"report {str(outdir)!r}: [case] scene = {case.scene!r}; only silo runs are re-reported")
     summary = json.loads((outdir / "summary.json").read_text())
     summary.update(discharge_report(outdir, case))
-    figures = discharge_figures(outdir, case)
+    from dolfinx_pfem.scenes.silo.figures import from_run_files
+
+    figures = from_run_files(outdir, case)
     summary["figures"] = list(dict.fromkeys(list(summary.get("figures") or []) + figures))
     from mpi4py import MPI
 
