@@ -1,9 +1,11 @@
 """The scene-independent plotting helpers: matplotlib's `plt` with the Agg backend (import it from here), a step's
-triangles gathered to rank 0, and a section mirrored about its axis. Each scene draws its own figures
+triangles gathered to rank 0, a section mirrored about its axis, and saving a figure. Each scene draws its own figures
 (`scenes/<scene>/figures.py`); nothing here knows a scene.
 """
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import matplotlib
 
@@ -12,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.tri import Triangulation  # noqa: E402
 
-__all__ = ["plt", "gather_soup", "mirrored_triangulation"]
+__all__ = ["plt", "gather_soup", "mirrored_triangulation", "save"]
 
 
 def gather_soup(step, nodal_values=None, cell_values=None):
@@ -40,3 +42,11 @@ def mirrored_triangulation(vertices, mirror: bool):
         return Triangulation(vertices[:, 0], vertices[:, 1], tris), 1
     both = np.concatenate([vertices, vertices * [-1.0, 1.0]])
     return Triangulation(both[:, 0], both[:, 1], np.concatenate([tris, tris + vertices.shape[0]])), 2
+
+
+def save(fig, path: Path, dpi: int = 130) -> str:
+    """Lay the figure out, write it to `path` at `dpi` and close it; returns the file's name."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path.name

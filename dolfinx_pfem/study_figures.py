@@ -48,12 +48,9 @@ def study_figures(study: Study, outdir: Path, results) -> list[str]:
 
 def _save(fig, outdir: Path, name: str) -> str:
     """Lay the figure out, write it to `outdir/name` (130 dpi) and close it; returns `name`."""
-    import matplotlib.pyplot as plt
+    from dolfinx_pfem.plots import save
 
-    fig.tight_layout()
-    fig.savefig(outdir / name, dpi=130)
-    plt.close(fig)
-    return name
+    return save(fig, outdir / name)
 
 
 def _outline(ax, case):

@@ -11,7 +11,7 @@ import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.tri import Triangulation
 
-from dolfinx_pfem.plots import gather_soup, plt
+from dolfinx_pfem.plots import gather_soup, plt, save
 
 
 def draw(outdir: Path, case, domain, history, outlines, summary) -> list[str]:
@@ -53,10 +53,7 @@ def _profiles_figure(path, case, outlines, summary):
     ax.set_title(f"{case.name}: material boundary (a = {summary['aspect_ratio']:.3g}, {law},"
                  f" μ_floor = {col.floor_friction:g})", fontsize=9)
     ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path.name
+    return save(fig, path)
 
 
 def _runout_figure(path, case, history, summary):
@@ -85,10 +82,7 @@ def _runout_figure(path, case, history, summary):
     state = "at rest" if summary["at_rest"] else summary["stopped_because"].split(":")[0]
     fig.suptitle(f"{case.name}: {state} at t = {summary['time_s']:.3g} s, (L∞ − L0)/L0 = "
                  f"{summary['runout_normalised']:.3g}", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path.name
+    return save(fig, path)
 
 
 def _pressure_figure(path, case, soup, summary):
@@ -105,7 +99,4 @@ def _pressure_figure(path, case, soup, summary):
     ax.set_ylabel("y [m]")
     ax.set_title(f"{case.name}: deposit at t = {summary['time_s']:.3g} s, runout {summary['runout_m']:.3g} m",
                  fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path.name
+    return save(fig, path)

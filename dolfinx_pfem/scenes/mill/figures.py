@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.tri import Triangulation
 
-from dolfinx_pfem.plots import plt
+from dolfinx_pfem.plots import plt, save
 from dolfinx_pfem.scenes.mill.report import TORQUES, read_series
 
 
@@ -43,10 +43,7 @@ def _torque_time(path: Path, history, summary) -> str:
     ax.set_ylabel("driving torque (N·m)")
     ax.set_title(f"mill at {100 * summary['speed_fraction']:.0f} % of critical speed")
     ax.legend(fontsize=8, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path.name
+    return save(fig, path, dpi=120)
 
 
 def _torque_angle(path: Path, history, summary) -> str:
@@ -64,10 +61,7 @@ def _torque_angle(path: Path, history, summary) -> str:
     ax.set_title(f"steady revolution: torque period {summary['torque_period_s']:.3g} s, "
                  f"lifter passage {summary['lifter_period_s']:.3g} s")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path.name
+    return save(fig, path, dpi=120)
 
 
 def _drum_outline(ax, case, lifter_centres: np.ndarray) -> None:
@@ -107,10 +101,7 @@ def _fields(path: Path, case, snapshots) -> str:
             fig.colorbar(art, ax=ax, shrink=0.8, label=label)
             if i == 0:
                 ax.set_title(f"t = {snap['time_s']:.2f} s")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
+    return save(fig, path, dpi=110)
 
 
 def speed_figures(outdir: Path, name: str, runs: list[tuple]) -> list[str]:
@@ -133,10 +124,7 @@ def speed_figures(outdir: Path, name: str, runs: list[tuple]) -> list[str]:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(f"{name}: mean power vs speed (Fig. 17)", fontsize=10)
-    fig.tight_layout()
-    power_name = f"{name}_power.png"
-    fig.savefig(outdir / power_name, dpi=130)
-    plt.close(fig)
+    power_name = save(fig, outdir / f"{name}_power.png")
 
     fig, ax = plt.subplots(figsize=(8, 4))
     for value, summary, rundir in runs:
@@ -151,11 +139,7 @@ def speed_figures(outdir: Path, name: str, runs: list[tuple]) -> list[str]:
     ax.set_ylabel("driving torque, contact tractions (N·m)")
     ax.legend(fontsize=8, title="speed")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    torque_name = f"{name}_torque_angle.png"
-    fig.savefig(outdir / torque_name, dpi=120)
-    plt.close(fig)
-    return [power_name, torque_name]
+    return [power_name, save(fig, outdir / f"{name}_torque_angle.png", dpi=120)]
 
 
 def rods_figures(outdir: Path, name: str, runs: list[tuple]) -> list[str]:
@@ -177,8 +161,4 @@ def rods_figures(outdir: Path, name: str, runs: list[tuple]) -> list[str]:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(f"{name}: torque with and without rods (Fig. 20)", fontsize=10)
-    fig.tight_layout()
-    file = f"{name}_torque.png"
-    fig.savefig(outdir / file, dpi=120)
-    plt.close(fig)
-    return [file]
+    return [save(fig, outdir / f"{name}_torque.png", dpi=120)]

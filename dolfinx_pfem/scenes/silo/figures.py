@@ -14,7 +14,7 @@ import numpy as np
 from matplotlib.tri import Triangulation
 
 from dolfinx_pfem.analytic import hydrostatic_pressure, janssen_wall_pressure
-from dolfinx_pfem.plots import gather_soup, mirrored_triangulation, plt
+from dolfinx_pfem.plots import gather_soup, mirrored_triangulation, plt, save
 from dolfinx_pfem.render3d import revolved_view
 from dolfinx_pfem.scenes.silo.report import (read_markers, read_snapshot, snapshot_files, snapshot_indices,
                                              symmetry_copies, volume_unit)
@@ -57,10 +57,7 @@ def _field_figure(path, vertices, values, mirror, label, cmap, case, cellwise=Fa
     ax.set_ylabel("z [m]")
     ax.set_title(f"{case.name}: end of confinement")
     ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path.name
+    return save(fig, path)
 
 
 def _wall_pressure_figure(path, case, profiles, summary):
@@ -83,10 +80,7 @@ def _wall_pressure_figure(path, case, profiles, summary):
     ax.set_xlim(left=0)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path.name
+    return save(fig, path)
 
 
 def _settling_figure(path, history):
@@ -107,10 +101,7 @@ def _settling_figure(path, history):
     ax2.set_xlabel("time [s]")
     ax2.grid(alpha=0.3)
     fig.suptitle("filling (gravity ramped) and settling behind the closed gate")
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-    return path.name
+    return save(fig, path)
 
 
 def discharge(outdir: Path, case, history, profiles, summary) -> list[str]:
@@ -135,10 +126,7 @@ def discharge(outdir: Path, case, history, profiles, summary) -> list[str]:
     ax.set_title(f"{case.name}: steady rate {rate:.3g} {unit}/s; Beverloo {low:.3g}–{high:.3g}", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(outdir / "discharge.png", dpi=130)
-    plt.close(fig)
-    names.append("discharge.png")
+    names.append(save(fig, outdir / "discharge.png"))
 
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot([row["time_s"] for row in history], [row["max_velocity_m_s"] for row in history], "r.-")
@@ -147,10 +135,7 @@ def discharge(outdir: Path, case, history, profiles, summary) -> list[str]:
     ax.set_ylabel("maximum velocity [m/s]")
     ax.set_title("maximum material velocity (the gate opens at the dotted line)")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(outdir / "max_velocity.png", dpi=130)
-    plt.close(fig)
-    names.append("max_velocity.png")
+    names.append(save(fig, outdir / "max_velocity.png"))
 
     chosen = [p for p in profiles if p[0] >= opening - 1e-9]
     chosen = [chosen[i] for i in np.unique(np.linspace(0, len(chosen) - 1, min(5, len(chosen))).astype(int))]
@@ -169,10 +154,7 @@ def discharge(outdir: Path, case, history, profiles, summary) -> list[str]:
         ax.set_xlim(left=0)
     right.legend(fontsize=7)
     fig.suptitle(f"{case.name}: pressures along the wall, at the opening and during the discharge")
-    fig.tight_layout()
-    fig.savefig(outdir / "wall_pressure_discharge.png", dpi=130)
-    plt.close(fig)
-    names.append("wall_pressure_discharge.png")
+    names.append(save(fig, outdir / "wall_pressure_discharge.png"))
     return names
 
 
@@ -201,10 +183,7 @@ def markers(outdir: Path, case, volumes, positions, snapshots) -> list[str]:
         ax.set_xlabel("r [m]" if case.model == "axisymmetric" else "x [m]")
     np.atleast_1d(axes)[0].set_ylabel("height [m]")
     fig.suptitle(f"{case.name}: marker layers during the discharge")
-    fig.tight_layout()
-    fig.savefig(outdir / "markers.png", dpi=130)
-    plt.close(fig)
-    return ["markers.png"]
+    return [save(fig, outdir / "markers.png")]
 
 
 def marker_trajectories(outdir: Path, case, positions, snapshots, opening_row: int, every: int = 5) -> list[str]:
@@ -230,10 +209,7 @@ def marker_trajectories(outdir: Path, case, positions, snapshots, opening_row: i
     ax.set_ylabel("height [m]")
     ax.set_title(f"{case.name}: odd levels at the opening and the snapshots,\nevery {every}th marker's path (grey)",
                  fontsize=9)
-    fig.tight_layout()
-    fig.savefig(outdir / "marker_trajectories.png", dpi=130)
-    plt.close(fig)
-    return ["marker_trajectories.png"]
+    return [save(fig, outdir / "marker_trajectories.png")]
 
 
 def velocity_fields(outdir: Path, case, fields, threshold: float = 0.1) -> list[str]:
@@ -258,10 +234,7 @@ def velocity_fields(outdir: Path, case, fields, threshold: float = 0.1) -> list[
         ax.set_xlabel("r [m]" if mirror else "x [m]")
     np.atleast_1d(axes)[0].set_ylabel("height [m]")
     fig.suptitle(f"{case.name}: speed above {threshold:g} m/s dark, below light")
-    fig.tight_layout()
-    fig.savefig(outdir / "velocity_fields.png", dpi=130)
-    plt.close(fig)
-    return ["velocity_fields.png"]
+    return [save(fig, outdir / "velocity_fields.png")]
 
 
 def from_run_files(outdir: Path, case) -> list[str]:
