@@ -4,6 +4,7 @@
   last line. The modules and functions that break the rule today are listed below; a new offender fails.
 - No comment or docstring points to a design document outside the repository ("DESIGN §…"): it states the
   thing itself.
+- The modules every scene shares, `plots.py` and `analytic.py`, import nothing from `scenes/`.
 """
 
 from __future__ import annotations
@@ -115,3 +116,23 @@ def test_the_checks_see_what_they_look_for(tmp_path):
     comment_line = source.splitlines().index("# DESIGN.md §4") + 1
     found = sorted(line for line, text in _comments_and_docstrings(path) if DESIGN_POINTER.search(text))
     assert found == [1, comment_line], found
+
+
+def _imported_modules(path: pathlib.Path) -> set[str]:
+    """Every module a source file imports (at any depth), by its dotted name."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+    return names
+
+
+@pytest.mark.serial
+def test_shared_modules_import_no_scene():
+    """plots.py and analytic.py serve every scene, so they import none (no import cycle with the scenes' figures)."""
+    for name in ("plots.py", "analytic.py"):
+        scenes = sorted(m for m in _imported_modules(PACKAGE / name) if m.startswith("dolfinx_pfem.scenes"))
+        assert not scenes, f"{name} imports {scenes}"
