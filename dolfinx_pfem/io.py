@@ -86,7 +86,7 @@ class FieldWriter:
 
 def write_collection(path: Path, entries: list[tuple[float, str]]) -> None:
     """A ParaView ``.pvd`` collection of ``(time s, file relative to the .pvd)`` snapshots (read back by
-    `silo_report.snapshot_files`)."""
+    `scenes.silo.report.snapshot_files`)."""
     lines = ['<?xml version="1.0"?>', '<VTKFile type="Collection" version="1.0">', "  <Collection>"]
     lines += [f'    <DataSet timestep="{time!r}" part="0" file="{name}" />' for time, name in entries]
     lines += ["  </Collection>", "</VTKFile>", ""]

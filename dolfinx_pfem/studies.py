@@ -177,7 +177,7 @@ def parse_values(text: str | None) -> tuple | None:
 
 def plan(name: str, base: str | None = None, overrides: Sequence[str] = (), values: Sequence[float] | None = None):
     """The study's runs as [(label, value, Case)], every case loaded and validated (raises ConfigError)."""
-    from dolfinx_pfem.scenes.filling import Filling     # numpy: not at import, the CLI's parser imports this module
+    from dolfinx_pfem.scenes.silo.filling import Filling     # numpy: not at import, the CLI's parser imports this module
 
     study = get_study(name)
     if isinstance(overrides, str):
@@ -223,7 +223,7 @@ def last_wall_profile(outdir: Path):
     """(heights m, wall pressure Pa, material pressure Pa) of the last output time of `wall_pressure.csv`."""
     import numpy as np
 
-    from dolfinx_pfem.scenes.silo_report import read_table
+    from dolfinx_pfem.scenes.silo.report import read_table
 
     table = read_table(Path(outdir) / "wall_pressure.csv")
     last = table["time_s"] == np.nanmax(table["time_s"])
@@ -236,7 +236,7 @@ def marker_lines(outdir: Path, model: str):
     """Marker positions of the first and last output times of `markers.csv`: two arrays (levels, per level, 2)
     (NaN for markers that have left), and the whole silo's discharged volume at the last time, m³ (per metre of
     slot length for `model` plane_strain: twice the solved half's)."""
-    from dolfinx_pfem.scenes.silo_report import read_markers, symmetry_copies
+    from dolfinx_pfem.scenes.silo.report import read_markers, symmetry_copies
 
     _, volumes, positions = read_markers(Path(outdir) / "markers.csv")
     return positions[0], positions[-1], symmetry_copies(model) * float(volumes[-1])
@@ -249,11 +249,13 @@ def hydrostatic_deviation(z, pressure, rho_g: float, height: float, bottom_share
     NaN without such nodes."""
     import numpy as np
 
+    from dolfinx_pfem.analytic import hydrostatic_pressure
+
     z, pressure = np.asarray(z, dtype=float), np.asarray(pressure, dtype=float)
     keep = np.isfinite(pressure) & (z > bottom_share * height) & (z < top_share * height)
     if not keep.any() or height <= 0:
         return float("nan"), float("nan")
-    dev = (pressure[keep] - rho_g * np.clip(height - z[keep], 0.0, None)) / (rho_g * height)
+    dev = (pressure[keep] - hydrostatic_pressure(height - z[keep], rho_g)) / (rho_g * height)
     return float(np.sqrt(np.mean(dev**2))), float(np.max(np.abs(dev)))
 
 
@@ -290,7 +292,7 @@ def headline(study: Study, value: float, case, summary: dict | None, outdir: Pat
         row = {"outlet_radius_mm": 1000 * value / 2, **row}
     confinement = summary.get("confinement") or {}
     if study.stage == "mill":
-        from dolfinx_pfem.scenes.mill_report import study_row
+        from dolfinx_pfem.scenes.mill.report import study_row
 
         row.update(study_row(summary))
     elif study.stage == "discharge":

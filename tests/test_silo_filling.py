@@ -1,4 +1,4 @@
-"""Filling the silo in flat layers (`[silo] filling = "layers"`, `scenes.filling`, `PfemDomain.add_layer`): the
+"""Filling the silo in flat layers (`[silo] filling = "layers"`, `scenes.silo.filling`, `PfemDomain.add_layer`): the
 schedule, bad input, and a tiny silo of liquid filled in three layers, which must end hydrostatic with its
 volume booked exactly and one marker line per layer."""
 
@@ -11,8 +11,8 @@ from mpi4py import MPI
 from dolfinx_pfem import scenes
 from dolfinx_pfem.config import load_case
 from dolfinx_pfem.errors import ConfigError
-from dolfinx_pfem.scenes import silo_report
-from dolfinx_pfem.scenes.filling import Filling
+from dolfinx_pfem.scenes.silo import report as silo_report
+from dolfinx_pfem.scenes.silo.filling import Filling
 
 # D 1 m, fill 1 m in three layers 0.05 s apart (π/4 · 1/3 m³ each at 5.236 m³/s), 0.15 s to settle.
 LAYER_RATE = math.pi * 0.25 / 3 / 0.05
