@@ -1,7 +1,7 @@
 """The combined figures of a parameter study (`dolfinx_pfem.studies`), written on rank 0 with Matplotlib (Agg).
 
 One job: from the study's finished runs (their summaries and tables), draw the figures the study's stage calls
-for: the mill's through `scenes.mill_report`; a discharge's marker layers, stagnant fractions and flow rate
+for: the mill's through `scenes.mill.figures`; a discharge's marker layers, stagnant fractions and flow rate
 against Beverloo's band; a confinement's wall-pressure profiles against the hydrostatic line or Janssen's law.
 Matplotlib, NumPy and the scenes are imported when a figure is drawn.
 """
@@ -36,7 +36,7 @@ def study_figures(study: Study, outdir: Path, results) -> list[str]:
     if not done:
         return []
     if study.stage == "mill":
-        from dolfinx_pfem.scenes.mill_report import rods_figures, speed_figures
+        from dolfinx_pfem.scenes.mill.figures import rods_figures, speed_figures
 
         runs = [(value, summary, rundir) for _, value, _, summary, rundir in done]
         if study.key == "mill.rods":
@@ -53,12 +53,9 @@ def study_figures(study: Study, outdir: Path, results) -> list[str]:
 
 def _save(fig, outdir: Path, name: str) -> str:
     """Lay the figure out, write it to `outdir/name` (130 dpi) and close it; returns `name`."""
-    import matplotlib.pyplot as plt
+    from dolfinx_pfem.plots import save
 
-    fig.tight_layout()
-    fig.savefig(outdir / name, dpi=130)
-    plt.close(fig)
-    return name
+    return save(fig, outdir / name)
 
 
 def _outline(ax, case):
@@ -73,7 +70,7 @@ def _markers_figure(study, outdir, done) -> str:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from dolfinx_pfem.plots import volume_unit
+    from dolfinx_pfem.scenes.silo.report import volume_unit
 
     silo = done[0][2].silo
     panel = max(1.3, 5.0 * (1.1 * 0.5 * silo.diameter) / (1.15 * silo.fill_height) + 0.35)  # equal-aspect panels
@@ -99,7 +96,7 @@ def _level_heights(case, summary) -> list[float]:
     heights = summary.get("marker_heights_m") if summary else None
     if isinstance(heights, list) and len(heights) == level_count(case):
         return [float(h) for h in heights]
-    from dolfinx_pfem.scenes.silo import marker_levels
+    from dolfinx_pfem.scenes.silo.driver import marker_levels
 
     return marker_levels(case)
 
@@ -144,10 +141,10 @@ def _x_label(study):
 
 def _design_pressure_figure(study, outdir, done) -> str:
     """Each run's wall pressure at the opening and its discharge envelope, with EN 1991-4's filling pressure of
-    the first run (`scenes.silo_design`)."""
+    the first run (`scenes.silo.design`)."""
     import matplotlib.pyplot as plt
 
-    from dolfinx_pfem.scenes.silo_report import read_table
+    from dolfinx_pfem.scenes.silo.report import read_table
 
     fig, ax = plt.subplots(figsize=(6.0, 6.0))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -175,16 +172,16 @@ def _flow_rate_figure(study, outdir, done) -> str:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from dolfinx_pfem.plots import volume_unit
-    from dolfinx_pfem.scenes import silo
+    from dolfinx_pfem.scenes.silo.report import volume_unit
+    from dolfinx_pfem import analytic
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
     rates = [number_at(summary, "volume_flow_rate_m3_s") for _, _, _, summary, _ in done]
     case0 = done[0][2]
     axisymmetric = case0.model == "axisymmetric"
-    beverloo_band = silo.beverloo_band
-    (c_low, c_high), (k_low, k_high) = ((silo.BEVERLOO_CIRCULAR_C, silo.BEVERLOO_CIRCULAR_K) if axisymmetric
-                                        else (silo.BEVERLOO_SLOT_C, silo.BEVERLOO_SLOT_K))
+    beverloo_band = analytic.beverloo_band
+    (c_low, c_high), (k_low, k_high) = ((analytic.BEVERLOO_CIRCULAR_C, analytic.BEVERLOO_CIRCULAR_K)
+                                        if axisymmetric else (analytic.BEVERLOO_SLOT_C, analytic.BEVERLOO_SLOT_K))
     if study.key == "silo.outlet_diameter":
         diameters = np.array([value for _, value, *_ in done])
         grid = np.linspace(0.8 * diameters.min(), 1.2 * diameters.max(), 60)
@@ -212,7 +209,7 @@ def _wall_profiles_figure(study, outdir, done) -> str:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from dolfinx_pfem.scenes.silo import janssen_wall_pressure
+    from dolfinx_pfem.analytic import hydrostatic_pressure, janssen_wall_pressure
 
     fig, ax = plt.subplots(figsize=(6.5, 6.5))
     colours = plt.cm.viridis(np.linspace(0.0, 0.85, len(done)))
@@ -227,7 +224,7 @@ def _wall_profiles_figure(study, outdir, done) -> str:
             rms, _ = hydrostatic_deviation(z, wall, rho_g, height)
             ax.plot(wall / 1e3, z, ".-", color=colour, ms=3,
                     label=f"{_value_text(study, value)}: RMS dev. {100 * rms:.2g} % of ρgH")
-            ax.plot(rho_g * np.clip(height - z, 0.0, None) / 1e3, z, ":", color=colour, lw=1)
+            ax.plot(hydrostatic_pressure(height - z, rho_g) / 1e3, z, ":", color=colour, lw=1)
         else:
             K = number_at(confinement, "lateral_pressure_ratio")
             mu = case.silo.wall_friction

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from dolfinx_pfem import eurocode
-from dolfinx_pfem.scenes.filling import Filling
+from dolfinx_pfem.scenes.silo.filling import Filling
 
 DESIGN_COLUMNS = ["height_m", "filling_pa", "discharge_envelope_pa", "discharge_over_filling", "en_filling_pa",
                   "en_discharge_pa", "en_filling_fitted_k_pa"]
@@ -72,7 +72,7 @@ def fitted_lateral_ratio(depth, pressure, band, law) -> tuple[float, float]:
 
 def design_pressures(outdir: Path, case, measured_ratio: float) -> dict:
     """Write `wall_pressure_design.csv` and return the comparison's scalars (rank 0; the run's files)."""
-    from dolfinx_pfem.scenes.silo_report import read_table
+    from dolfinx_pfem.scenes.silo.report import read_table
 
     silo, opening = case.silo, Filling.of(case).opening_time
     profiles = _profiles(read_table(Path(outdir) / "wall_pressure.csv"))
@@ -134,7 +134,7 @@ def design_figure(outdir: Path, case, design: dict) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from dolfinx_pfem.scenes.silo_report import read_table
+    from dolfinx_pfem.scenes.silo.report import read_table
 
     path = Path(outdir) / "wall_pressure_design.csv"
     if not design or not path.is_file():

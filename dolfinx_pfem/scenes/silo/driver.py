@@ -1,7 +1,7 @@
 """Flat-bottomed silo: the granular fill, its confinement under gravity, wall and material pressures.
 
 The fill is meshed in the (r, z) half-plane (axisymmetric, concentric outlet) or the (x, y)
-half-plane (plane strain, slot outlet) and starts stress-free. It is filled gradually (`scenes.filling`):
+half-plane (plane strain, slot outlet) and starts stress-free. It is filled gradually (`scenes.silo.filling`):
 gravity ramps from 0 to g over `[silo] fill_time`, or the fill is placed in flat layers from the top at
 `[silo] fill_rate`; then it settles behind the closed gate. The wall is
 a rigid tool in frictional Nitsche contact with Coulomb coefficient `[silo] wall_friction`, and so are
@@ -17,15 +17,15 @@ measures and checks against theory:
 
 Then the gate opens and the fill discharges through the outlet, remeshed by PFEM; material that falls
 below the outlet leaves through a sink, tracked by the volume ledger. Passive markers on horizontal
-levels show the flow pattern; `silo_report` turns the run's files into the discharge results
-(stagnant fraction per level, the bottom pressure rise) and the flow-pattern figures. The steady flow
-rate is compared with Beverloo's law: Q = C √g (D − k d)^{5/2} for the circular outlet, and the
-2-D law W = C ρ_b √g (D − k d)^{3/2} per metre of slot length for the slot of full width D.
+levels show the flow pattern; `report` turns the run's files into the discharge results
+(stagnant fraction per level, the bottom pressure rise), `figures` into the flow-pattern figures. The steady flow
+rate is compared with Beverloo's law (`analytic.beverloo_band`): Q = C √g (D − k d)^{5/2} for the circular
+outlet, and the 2-D law W = C ρ_b √g (D − k d)^{3/2} per metre of slot length for the slot of full width D.
 
 Whole silo. The tables (`timeseries.csv`, `markers.csv`, `wall_pressure.csv`) hold the solved
 domain: in plane strain that is the half x ≥ 0 of the slot silo (symmetry at x = 0), per metre of
 depth. `summary.json` reports the whole silo in both models: its volumes, forces and flow rates are
-`silo_report.symmetry_copies` (2 in plane strain) times the solved domain's, per metre of slot
+`report.symmetry_copies` (2 in plane strain) times the solved domain's, per metre of slot
 length in plane strain (`solved_share_of_silo` records the factor's inverse); ratios are the same
 for either.
 
@@ -40,16 +40,16 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from dolfinx_pfem import plots
+from dolfinx_pfem.analytic import beverloo_band, janssen_wall_pressure
 from dolfinx_pfem.config import Case
 from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.remesh import Box, SizeField
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
-from dolfinx_pfem.scenes import silo_report
+from dolfinx_pfem.scenes.silo import figures, report
 from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
-from dolfinx_pfem.scenes.filling import Filling
-from dolfinx_pfem.scenes.silo_design import design_figure, design_pressures
+from dolfinx_pfem.scenes.silo.filling import Filling
+from dolfinx_pfem.scenes.silo.design import design_figure, design_pressures
 from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
 from dolfinx_pfem.solver import DirichletCondition, MixedStep
 from dolfinx_pfem.tools import silo_tools
@@ -60,20 +60,6 @@ TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "kinetic_energy_j", "max_veloci
 WALL_PRESSURE_COLUMNS = ["time_s", "height_m", "wall_pressure_pa", "material_pressure_pa"]
 MARKER_COLUMNS = ["time_s", "discharged_volume_m3", "level", "index", "x_m", "y_m"]
 MARKERS_PER_LEVEL = 41
-
-#: Grain diameter d of the Beverloo bands, m.
-BEVERLOO_GRAIN_M = 0.013
-#: Beverloo's circular orifice, Q = C √g (D − k d)^{5/2}: the discharge coefficient C and the empty-annulus
-#: factor k over the ranges reported for cohesionless grains (Beverloo, Leniger & van de Velde, Chem. Eng. Sci.
-#: 15 (1961) 260; C ≈ 0.58, k ≈ 1.4 the usual fit).
-BEVERLOO_CIRCULAR_C = (0.45, 0.65)
-BEVERLOO_CIRCULAR_K = (0.0, 1.5)
-#: The 2-D law of a long slot of width D, W = C ρ_b √g (D − k d)^{3/2} per metre of slot length: C = 1.03 with
-#: k = 2.9 is the slot fit of Myers & Sellers (1978) as given in Nedderman, Statics and Kinematics of Granular
-#: Materials (1992), ch. 10; the band spans C 1.0-1.1 and k from Beverloo's 1.4 to that fit's 2.9.
-BEVERLOO_SLOT_C = (1.0, 1.1)
-BEVERLOO_SLOT_K = (1.4, 2.9)
-
 
 def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     """Fill the silo, let it settle behind the closed gate, open the gate and discharge; returns the summary.
@@ -121,7 +107,7 @@ def add_marker_lines(domain: PfemDomain, levels, radius: float) -> None:
 
 class Discharge(Scene):
     """The silo's outputs: the time series, the wall's pressure profile and the markers at every output time, the
-    confinement results when the gate opens; the filling (`scenes.filling`: gravity ramped, or layers placed at
+    confinement results when the gate opens; the filling (`scenes.silo.filling`: gravity ramped, or layers placed at
     their events), and the run stops once `[silo] discharge_volume` has left."""
 
     headline = "discharged m³"
@@ -202,11 +188,11 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     history, profiles, confinement = scene.history, scene.profiles, scene.confinement
     summary = {"scene": "silo", "model": case.model, "time_s": loop.t, "steps": loop.steps,
                "nodes": step.node_count(), "remeshes": len(domain.reports), "stopped_because": stopped_because,
-               "solved_share_of_silo": 1.0 / silo_report.symmetry_copies(case.model)}
+               "solved_share_of_silo": 1.0 / report.symmetry_copies(case.model)}
     summary["confinement"] = confinement
     summary.update(discharge_summary(case, domain, history))
     if confinement is not None:
-        summary.update(comm.bcast(silo_report.discharge_report(outdir, case) if comm.rank == 0 else None, root=0))
+        summary.update(comm.bcast(report.discharge_report(outdir, case) if comm.rank == 0 else None, root=0))
         summary["wall_pressure_design"] = comm.bcast(
             design_pressures(outdir, case, confinement["lateral_pressure_ratio"]) if comm.rank == 0 else None, root=0)
     summary["not_modelled"] = []
@@ -214,17 +200,17 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     summary["resumed_from_s"] = loop.resumed_from
     summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
-    figures = []
+    drawn = []
     if case.output.figures and confinement is not None:
         opening = Filling.of(case).opening_time + 1e-9
-        figures = plots.silo_confinement(outdir, case, step, [row for row in history if row["time_s"] <= opening],
-                                         [p for p in profiles if p[0] <= opening], confinement)
+        drawn = figures.confinement(outdir, case, step, [row for row in history if row["time_s"] <= opening],
+                                    [p for p in profiles if p[0] <= opening], confinement)
         if comm.rank == 0:
-            figures += plots.silo_discharge(outdir, case, history, profiles, summary)
-            figures += silo_report.discharge_figures(outdir, case)
-            figures += design_figure(outdir, case, summary["wall_pressure_design"])
-        figures = comm.bcast(figures, root=0)
-    summary["figures"] = figures
+            drawn += figures.discharge(outdir, case, history, profiles, summary)
+            drawn += figures.from_run_files(outdir, case)
+            drawn += design_figure(outdir, case, summary["wall_pressure_design"])
+        drawn = comm.bcast(drawn, root=0)
+    summary["figures"] = drawn
     write_summary(comm, outdir / "summary.json", summary)
     step.destroy()
     loop.finish()
@@ -249,7 +235,7 @@ def discharge_summary(case: Case, domain: PfemDomain, history: list[dict]) -> di
     volume flow rate (linear fit over the second half of the discharge), m³/s, and mass flow rate, kg/s, the
     Beverloo band for the outlet, m³/s and kg/s, the volume ledger, m³. `history` rows are the solved domain's."""
     silo = case.silo
-    copies = silo_report.symmetry_copies(case.model)
+    copies = report.symmetry_copies(case.model)
     ledger = domain.ledger
     volume = domain.step.volume()
     after = [row for row in history if row["time_s"] > Filling.of(case).opening_time + 1e-9]
@@ -276,20 +262,6 @@ def discharge_summary(case: Case, domain: PfemDomain, history: list[dict]) -> di
     }
 
 
-def beverloo_band(outlet_diameter: float, gravity: float, axisymmetric: bool, grain: float = BEVERLOO_GRAIN_M):
-    """Beverloo's volume flow rate over its coefficient ranges, (low, high): for the circular outlet of diameter
-    D, Q = C √g (D − k d)^{5/2}, m³/s, C and k over BEVERLOO_CIRCULAR_C, _K; for the slot of full width D (plane
-    strain), the 2-D law's W/ρ_b = C √g (D − k d)^{3/2}, m³ s⁻¹ per metre of slot length, over BEVERLOO_SLOT_C,
-    _K. `outlet_diameter` D and `grain` d in m, `gravity` g in m/s²."""
-    if axisymmetric:
-        coefficients, factors, exponent = BEVERLOO_CIRCULAR_C, BEVERLOO_CIRCULAR_K, 2.5
-    else:
-        coefficients, factors, exponent = BEVERLOO_SLOT_C, BEVERLOO_SLOT_K, 1.5
-    rates = [c * np.sqrt(gravity) * max(outlet_diameter - k * grain, 0.0) ** exponent
-             for c in coefficients for k in factors]
-    return float(min(rates)), float(max(rates))
-
-
 def wall_pressure_profile(step: MixedStep, radius: float, axisymmetric: bool):
     """Wall pressure (the contact pressure of the wall tool) and material pressure at the wall nodes, by height.
 
@@ -308,16 +280,6 @@ def wall_pressure_profile(step: MixedStep, radius: float, axisymmetric: bool):
     z, wall, material = (np.concatenate([g[i] for g in gathered]) for i in range(3))
     order = np.argsort(z)
     return z[order], wall[order], -material[order]
-
-
-def janssen_wall_pressure(depth, density_gravity: float, lateral_ratio: float, friction: float,
-                          hydraulic_radius: float):
-    """Janssen's wall pressure K σ_v at `depth` below the surface, Pa (compression positive); K ρ g depth for μ = 0."""
-    depth = np.clip(depth, 0.0, None)
-    if friction == 0.0:
-        return lateral_ratio * density_gravity * depth
-    asymptote = density_gravity * hydraulic_radius / friction
-    return asymptote * (1.0 - np.exp(-friction * lateral_ratio * depth / hydraulic_radius))
 
 
 def confinement_summary(case, step, history, profiles, volume0, comm) -> dict:
@@ -340,7 +302,7 @@ def confinement_summary(case, step, history, profiles, volume0, comm) -> dict:
     lateral_ratio = float(sums[0] / sums[1]) if sums[1] != 0 else float("nan")
     friction = case.silo.wall_friction
     hydraulic_radius = 0.5 * radius if case.model == "axisymmetric" else radius
-    copies = silo_report.symmetry_copies(case.model)
+    copies = report.symmetry_copies(case.model)
     summary = {
         "scene": "silo",
         "stage": "confinement (outlet closed)",
