@@ -74,6 +74,11 @@ def default_petsc_options() -> dict[str, str | int | float | bool]:
     return {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
 
 
+def _mu_i_key(unit: str, doc: str, rule: str = "required with law = mu_i", **bounds):
+    """A [material] key of the μ(I) law: a float, absent unless given, required with law = mu_i."""
+    return param(None, kind="float", unit=unit, doc=doc, rule=rule, **bounds)
+
+
 @dataclass(frozen=True)
 class MaterialConfig:
     """Granular material: hypoelastic-plastic law of the paper (Box 1)."""
@@ -89,16 +94,12 @@ class MaterialConfig:
     friction: float = param(1.0, unit="1", ge=0, doc="b1, internal friction coefficient of the yield function")
     cohesion: float = param(0.0, unit="Pa", ge=0, doc="b2, cohesion of the yield function")
     relaxation_time: float = param(2e-7, unit="s", gt=0, doc="viscoplastic relaxation time")
-    mu_static: float | None = param(None, kind="float", unit="1", ge=0, doc="μs, friction coefficient τ/P at I → 0 "
-                                    "(mu_i; b1 = √2 μs)", rule="required with law = mu_i")
-    mu_dynamic: float | None = param(None, kind="float", unit="1", ge=0, doc="μ2, friction coefficient as I → ∞ "
-                                     "(mu_i)", rule="> mu_static; required with law = mu_i")
-    inertial_number_ref: float | None = param(None, kind="float", unit="1", gt=0, doc="I0 of μ(I) = μs + (μ2 − μs)"
-                                              "/(1 + I0/I) (mu_i)", rule="required with law = mu_i")
-    grain_diameter: float | None = param(None, kind="float", unit="m", gt=0, doc="grain diameter d in I = γ̇ d/√(P/ρs)"
-                                         " (mu_i)", rule="required with law = mu_i")
-    grain_density: float | None = param(None, kind="float", unit="kg/m³", gt=0, doc="intrinsic grain density ρs in "
-                                        "I (mu_i)", rule="required with law = mu_i")
+    mu_static: float | None = _mu_i_key("1", "μs, friction coefficient τ/P at I → 0 (mu_i; b1 = √2 μs)", ge=0)
+    mu_dynamic: float | None = _mu_i_key("1", "μ2, friction coefficient as I → ∞ (mu_i)", ge=0,
+                                         rule="> mu_static; required with law = mu_i")
+    inertial_number_ref: float | None = _mu_i_key("1", "I0 of μ(I) = μs + (μ2 − μs)/(1 + I0/I) (mu_i)", gt=0)
+    grain_diameter: float | None = _mu_i_key("m", "grain diameter d in I = γ̇ d/√(P/ρs) (mu_i)", gt=0)
+    grain_density: float | None = _mu_i_key("kg/m³", "intrinsic grain density ρs in I (mu_i)", gt=0)
     nonlocal_amplitude: float | None = param(None, kind="float", unit="1", ge=0, doc="A of the fluidity's cooperativity "
                                              "length ℓ = A d (mu_i; absent or 0: the local law)", rule="mu_i only")
 

@@ -41,6 +41,12 @@ def _add_set(p: argparse.ArgumentParser) -> None:
                    help="override one case value (TOML literal, else a bare string); repeatable")
 
 
+def _add_run_directory(sub, name: str, summary: str, description: str, directory: str) -> None:
+    """A subcommand that works on one run directory DIR."""
+    sub.add_parser(name, help=summary, description=description).add_argument(
+        "rundir", metavar="DIR", type=Path, help=directory)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dolfinx-pfem",
@@ -54,12 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output directory (default: results/<case name>)")
     _add_set(p)
 
-    p = sub.add_parser("resume", help="continue an interrupted run from its checkpoint",
-                       description="Continue the run in DIR from DIR/checkpoint.pkl (written at a remesh every "
-                                   "[output] checkpoint_minutes) with DIR/case.toml, on any number of ranks; the "
-                                   "run's tables continue from the checkpoint's time and its figures and summary are "
-                                   "written at the end as for `run`.")
-    p.add_argument("rundir", metavar="DIR", type=Path, help="the interrupted run's directory (written by `run`)")
+    _add_run_directory(sub, "resume", "continue an interrupted run from its checkpoint",
+                       "Continue the run in DIR from DIR/checkpoint.pkl (written at a remesh every [output] "
+                       "checkpoint_minutes) with DIR/case.toml, on any number of ranks; the run's tables continue "
+                       "from the checkpoint's time and its figures and summary are written at the end as for `run`.",
+                       "the interrupted run's directory (written by `run`)")
 
     p = sub.add_parser("check", help="validate a case without running it")
     p.add_argument("case", metavar="CASE", help="built-in case name or path to a .toml file")
@@ -89,12 +94,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "finished one)")
     _add_set(p)
 
-    p = sub.add_parser("report", help="recompute a finished silo run's discharge results and figures from its files",
-                       description="Re-derive the stagnant fractions, flow pattern, bottom pressure rise and the "
-                                   "marker, trajectory, velocity-field and 3-D figures of a silo run directory from "
-                                   "its markers.csv, wall_pressure.csv and field snapshots; merges them into its "
-                                   "summary.json. Serial.")
-    p.add_argument("rundir", metavar="DIR", type=Path, help="a silo run directory (written by `run`)")
+    _add_run_directory(sub, "report", "recompute a finished silo run's discharge results and figures from its files",
+                       "Re-derive the stagnant fractions, flow pattern, bottom pressure rise and the marker, "
+                       "trajectory, velocity-field and 3-D figures of a silo run directory from its markers.csv, "
+                       "wall_pressure.csv and field snapshots; merges them into its summary.json. Serial.",
+                       "a silo run directory (written by `run`)")
 
     sub.add_parser("cases", help="list the built-in cases")
     sub.add_parser("keys", help="print the case-file schema as a Markdown table")

@@ -40,9 +40,7 @@ from dolfinx_pfem.case_schema import (
     ALL_SECTIONS,
     DEFAULT_MODEL,
     FILLING_KEYS,
-    FILLINGS,
     LAW_KEYS,
-    MATERIAL_LAWS,
     NOT_READ_BY_SCENE,
     OPTIONAL_LAW_KEYS,
     REQUIRED,
@@ -211,34 +209,22 @@ def _q(section: str, key: str, value: Any, unit: str = "") -> str:
     return f"[{section}] {key} = {toml_literal(value)}" + (f" {unit}" if unit else "")
 
 
-def _check_law_keys(table: dict) -> None:
-    """Each law's keys only, and all of μ(I)'s: a key of the other law would be silently ignored."""
-    law = table.get("law", "drucker_prager")
-    if law not in MATERIAL_LAWS:
-        return  # `_build` names the bad choice
-    for other, keys in LAW_KEYS.items():
+def _check_variant_keys(section: str, table: dict, selector: str, default: str, variant_keys: dict,
+                        required: dict) -> None:
+    """A [section] table holds the keys of its chosen variant only (the flow law, the way of filling): another
+    variant's key would be silently ignored. `required[variant]` are the chosen variant's keys that must be
+    given. An unknown choice is left to `_build`, which names it."""
+    chosen = table.get(selector, default)
+    if chosen not in variant_keys:
+        return
+    for other, keys in variant_keys.items():
         for key in keys:
-            if other != law and key in table:
-                raise ConfigError(f"{_q('material', key, table[key])}: not read by {_q('material', 'law', law)} "
-                                  f"(it belongs to law = {toml_literal(other)})")
-    if law == "mu_i":
-        for key in LAW_KEYS["mu_i"]:
-            if key not in table and key not in OPTIONAL_LAW_KEYS:
-                raise ConfigError(f"[material] {key}: required key is missing (law = \"mu_i\")")
-
-
-def _check_filling_keys(table: dict) -> None:
-    """Each way of filling's keys only, and the layers' fill rate: a key of the other would be silently ignored."""
-    filling = table.get("filling", "gravity_ramp")
-    if filling not in FILLINGS:
-        return  # `_build` names the bad choice
-    for other, keys in FILLING_KEYS.items():
-        for key in keys:
-            if other != filling and key in table:
-                raise ConfigError(f"{_q('silo', key, table[key])}: not read by {_q('silo', 'filling', filling)} "
-                                  f"(it belongs to filling = {toml_literal(other)})")
-    if filling == "layers" and "fill_rate" not in table:
-        raise ConfigError('[silo] fill_rate: required key is missing (filling = "layers")')
+            if other != chosen and key in table:
+                raise ConfigError(f"{_q(section, key, table[key])}: not read by {_q(section, selector, chosen)} "
+                                  f"(it belongs to {selector} = {toml_literal(other)})")
+    for key in required.get(chosen, ()):
+        if key not in table:
+            raise ConfigError(f"[{section}] {key}: required key is missing ({selector} = {toml_literal(chosen)})")
 
 
 def _check_cross(case: Case) -> None:
@@ -397,9 +383,11 @@ def _from_raw(raw: dict, default_name: str) -> Case:
         if key in raw.get(section, {}):
             raise ConfigError(f"[{section}] {key} = {toml_literal(raw[section][key])}: scene {toml_literal(scene)} "
                               f"does not read it ({instead})")
-    _check_law_keys(raw.get("material", {}))
+    _check_variant_keys("material", raw.get("material", {}), "law", "drucker_prager", LAW_KEYS,
+                        {"mu_i": [key for key in LAW_KEYS["mu_i"] if key not in OPTIONAL_LAW_KEYS]})
     if scene == "silo":
-        _check_filling_keys(raw.get("silo", {}))
+        _check_variant_keys("silo", raw.get("silo", {}), "filling", "gravity_ramp", FILLING_KEYS,
+                            {"layers": ["fill_rate"]})
     sections = {name: _build(cls, name, raw.get(name, {})) for name, cls in SECTIONS.items()}
     sections[scene] = _build(SCENE_SECTIONS[scene], scene, raw.get(scene, {}))
     case = Case(**values, **sections)
