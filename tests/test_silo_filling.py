@@ -94,3 +94,21 @@ def test_each_layer_has_its_marker_line(layered_liquid):
         assert np.isnan(positions[before, level]).all()
         heights = positions[-1, level, :, 1]
         np.testing.assert_allclose(heights, (level + 0.5) / 3, atol=5e-3)
+
+
+@pytest.mark.serial
+def test_interrupted_layered_fill_resumes_to_the_same_results(layered_liquid, shared_tmp, interrupted_run):
+    """Checkpointed at a remesh after the second layer is placed (0.05 s) and interrupted before the third
+    (0.09 s), the resumed run places the rest, books the same inflow and writes the uninterrupted run's tables
+    to the last digit (one process is deterministic)."""
+    reference_case, reference_dir, reference = layered_liquid
+    case = load_case("silo-quick", LAYERED + ["material.friction=0.0", "silo.wall_friction=0.0",
+                                              "output.checkpoint_minutes=1e-9"])
+    interrupted_run(case, shared_tmp, checkpoint_after=0.055, interrupt_after=0.09)
+    summary = scenes.resume(load_case(shared_tmp / "case.toml"), shared_tmp)
+    (resumed_at,) = summary["resumed_from_s"]
+    assert 0.055 < resumed_at < 0.09
+    for table in ("timeseries.csv", "wall_pressure.csv", "markers.csv"):
+        assert (shared_tmp / table).read_text() == (reference_dir / table).read_text(), table
+    assert summary["volume_ledger"]["added_by_filling_m3"] == \
+        pytest.approx(reference["volume_ledger"]["added_by_filling_m3"], rel=1e-12)
