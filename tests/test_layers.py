@@ -3,15 +3,19 @@ surface's nodes, the volume between the surface and the flat top exactly, the ma
 
 import numpy as np
 import pytest
+from mpi4py import MPI
 
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.layers import free_surface_chain, stack_layer
+
+# Rank 0's job in a run (`PfemDomain.add_layer`): no parallel path to test.
+pytestmark = pytest.mark.serial
 
 RADIUS, HEIGHT, SIZE = 0.5, 0.4, 0.1
 
 
 def _fill():
-    return initial.silo_fill(RADIUS, HEIGHT, 0.1, SIZE, 0.05)
+    return initial.silo_fill(RADIUS, HEIGHT, 0.1, SIZE, 0.05, comm=MPI.COMM_SELF)
 
 
 def _polygon_volume(polygon: np.ndarray, axisymmetric: bool) -> float:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mpi4py import MPI
 from scipy.spatial import cKDTree
 
 from .initial import AXIS, FREE_SURFACE, WALL, polygon
@@ -94,7 +95,8 @@ def stack_layer(mesh: ParticleMesh, top: float, size: float, next_id: int, axisy
     longest = float(np.max(np.hypot(*np.diff(base, axis=0).T)))
     outline = np.vstack([base, [[base[-1, 0], top], [0.0, top]]])
     sides = [FREE_SURFACE] * (surface.size - 1) + [WALL, FREE_SURFACE, AXIS]
-    block = polygon(outline, sides, max(size, SURFACE_EDGE_MARGIN * longest), name="layer")
+    # Meshed by this process alone: the caller holds the particles (rank 0 of a run).
+    block = polygon(outline, sides, max(size, SURFACE_EDGE_MARGIN * longest), comm=MPI.COMM_SELF, name="layer")
     # The block's nodes on the old surface are the surface's own nodes; the rest are new particles.
     distance, nearest = cKDTree(base).query(block.points)
     on_surface = distance <= COINCIDENT * max(size, longest)
