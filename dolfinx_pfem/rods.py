@@ -29,7 +29,7 @@ Units: m, s, kg per metre of depth (plane strain); forces N/m, torques N·m/m. A
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import ufl
@@ -69,9 +69,9 @@ class RodSystem:
     wall: object
     gravity: float
     clearance: float = 0.0
-    wall_penetration: float = 0.0
-    wall_penetration_rel: float = 0.0
-    overlap: float = 0.0
+    wall_penetration: float = field(default=0.0, init=False)
+    wall_penetration_rel: float = field(default=0.0, init=False)
+    overlap: float = field(default=0.0, init=False)
 
     def __post_init__(self):
         if len(self.rods) != len(self.tool_index):
@@ -153,9 +153,9 @@ class RodCoupling:
         # The nodal contact forces (closest-tool layer) are affine in the solution, the gap and the tool increment
         # under Impl-Ex: their derivatives give the loads' change along every direction by matrix products.
         force = contact.layers[0].force_expression
-        self.load_sensitivity = [fem.form(ufl.derivative(force, field, ufl.TrialFunction(space)))
-                                 for field, space in ((step.solution, step.W), (c.gap, contact.Q),
-                                                      (c.tool_increment, contact.V))]
+        self.load_sensitivity = [fem.form(ufl.derivative(force, unknown, ufl.TrialFunction(space)))
+                                 for unknown, space in ((step.solution, step.W), (c.gap, contact.Q),
+                                                        (c.tool_increment, contact.V))]
         self.load_matrices = [fem_petsc.create_matrix(form) for form in self.load_sensitivity]
         self.force_change = fem.Function(contact.V, name="rod_force_change")
         self.owned = step.msh.geometry.index_map().size_local
