@@ -83,7 +83,8 @@ def test_layered_fill_books_the_volume_it_placed(layered_liquid):
 
 
 def test_each_layer_has_its_marker_line(layered_liquid):
-    """Line k is seeded at layer k's mid-height when the layer is placed, absent (NaN) before."""
+    """Line k is seeded at layer k's mid-height when the layer is placed, absent (NaN) before, and every one of
+    its markers is found in the material (the outermost at the layer's wall side)."""
     case, out, _ = layered_liquid
     if MPI.COMM_WORLD.rank != 0:
         return
@@ -94,6 +95,8 @@ def test_each_layer_has_its_marker_line(layered_liquid):
         assert np.isnan(positions[before, level]).all()
         heights = positions[-1, level, :, 1]
         np.testing.assert_allclose(heights, (level + 0.5) / 3, atol=5e-3)
+        assert np.isfinite(positions[times > placed + 1e-9, level]).all()   # a row at the placement precedes it
+        assert positions[-1, level, -1, 0] == pytest.approx(0.5, abs=1e-6)
 
 
 @pytest.mark.serial
@@ -112,3 +115,15 @@ def test_interrupted_layered_fill_resumes_to_the_same_results(layered_liquid, sh
         assert (shared_tmp / table).read_text() == (reference_dir / table).read_text(), table
     assert summary["volume_ledger"]["added_by_filling_m3"] == \
         pytest.approx(reference["volume_ledger"]["added_by_filling_m3"], rel=1e-12)
+
+
+def test_every_marker_of_a_frictional_layered_fill_stays_in_the_material(shared_tmp):
+    """The pellets on a rough wall in four layers: a layer's wall side stands where the surface met the wall, a
+    hair inside it, so a marker seeded at the wall itself lay outside the material and was lost (one NaN marker on
+    the last line before the lines ended inside the outermost surface node)."""
+    case = load_case("silo-quick", LAYERED + ["silo.fill_layers=4", f"silo.fill_rate={4 / 3 * LAYER_RATE!r}"])
+    scenes.run(case, shared_tmp)
+    if MPI.COMM_WORLD.rank == 0:
+        _, _, positions = silo_report.read_markers(shared_tmp / "markers.csv")
+        assert np.isfinite(positions[-1]).all()
+        np.testing.assert_allclose(positions[-1, :, -1, 0], 0.5, atol=1e-3)

@@ -60,6 +60,8 @@ TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "kinetic_energy_j", "max_veloci
 WALL_PRESSURE_COLUMNS = ["time_s", "height_m", "wall_pressure_pa", "material_pressure_pa"]
 MARKER_COLUMNS = ["time_s", "discharged_volume_m3", "level", "index", "x_m", "y_m"]
 MARKERS_PER_LEVEL = 41
+#: A marker line that cannot reach the wall ends this fraction of the mesh size inside the material.
+MARKER_INSET = 1e-3
 
 def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     """Fill the silo, let it settle behind the closed gate, open the gate and discharge; returns the summary.
@@ -91,7 +93,7 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
                                       case.mesh.fine_size, comm=comm)
         domain = PfemDomain(comm, particles, build, settings, axisymmetric=axisymmetric)
         levels = marker_levels(case)
-        add_marker_lines(domain, levels[:1] if filling.layers > 1 else levels, radius)
+        add_marker_lines(domain, levels[:1] if filling.layers > 1 else levels, radius, MARKER_INSET * case.mesh.size)
     scene = Discharge(case, domain, tools, loop)
     events = (*(Event(name, time) for name, time in filling.layer_placements()),
               Event("gate opens", filling.opening_time, output=True))
@@ -99,10 +101,21 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     return finish(case, outdir, loop, domain, scene, stopped_because or f"[time] end = {case.time.end} s reached")
 
 
-def add_marker_lines(domain: PfemDomain, levels, radius: float) -> None:
-    """Seed a line of `MARKERS_PER_LEVEL` tracers from the axis to the wall at each height in `levels`, m."""
-    domain.add_tracers(np.array([[r, z] for z in levels for r in np.linspace(0.0, radius, MARKERS_PER_LEVEL)])
-                       if domain.comm.rank == 0 else None)
+def add_marker_lines(domain: PfemDomain, levels, radius: float, inset: float) -> None:
+    """Seed a line of `MARKERS_PER_LEVEL` tracers from the axis to the wall at each height in `levels`, m.
+
+    The line ends at the wall, or `inset` (m) inside the free surface's outermost node when that stands inside
+    the wall: a layer's wall side stands where the fill's surface met the wall, a hair inside it, and a tracer
+    on that boundary is lost at the next remesh that moves it by round-off
+    (tests/test_silo_filling.py::test_each_layer_has_its_marker_line)."""
+    points = None
+    if domain.comm.rank == 0:
+        particles = domain.particles
+        surface = particles.boundary_nodes(initial.FREE_SURFACE)
+        reach = float(particles.points[surface, 0].max(initial=-np.inf))
+        reach = radius if not reach < radius else reach - inset
+        points = np.array([[r, z] for z in levels for r in np.linspace(0.0, reach, MARKERS_PER_LEVEL)])
+    domain.add_tracers(points)
 
 
 class Discharge(Scene):
@@ -163,7 +176,8 @@ class Discharge(Scene):
         layer = self.filling.layer_of(event.name)
         if layer is not None:
             self.domain.add_layer(self.filling.layer_top(layer), self.case.mesh.size)
-            add_marker_lines(self.domain, [self.levels[layer]], 0.5 * self.case.silo.diameter)
+            add_marker_lines(self.domain, [self.levels[layer]], 0.5 * self.case.silo.diameter,
+                             MARKER_INSET * self.case.mesh.size)
             return
         self.confinement = confinement_summary(self.case, self.domain.step, self.history, self.profiles,
                                                self.domain.ledger.initial + self.domain.ledger.inflow, self.comm)
