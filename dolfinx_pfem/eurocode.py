@@ -26,6 +26,8 @@ import math
 
 import numpy as np
 
+from dolfinx_pfem.analytic import janssen_wall_pressure
+
 #: Discharge load magnifier C_o of a slender silo (EN 1991-4 §5.2.2.2).
 DISCHARGE_MAGNIFIER = 1.15
 #: h_c/d_c at and above which a silo is slender; at and below SQUAT it is squat.
@@ -57,12 +59,10 @@ def filling_pressure(depth, unit_weight: float, lateral_ratio: float, wall_frict
     (read only for a silo that is not slender)."""
     depth = np.clip(np.asarray(depth, dtype=float), 0.0, None)
     hydraulic_radius = 0.25 * diameter
-    if wall_friction == 0.0:
-        return lateral_ratio * unit_weight * depth
+    if wall_friction == 0.0 or slenderness(height, diameter) == "slender":
+        return janssen_wall_pressure(depth, unit_weight, lateral_ratio, wall_friction, hydraulic_radius)
     z_o = hydraulic_radius / (lateral_ratio * wall_friction)
     p_ho = unit_weight * lateral_ratio * z_o
-    if slenderness(height, diameter) == "slender":
-        return p_ho * (1.0 - np.exp(-depth / z_o))
     exponent = -(1.0 + math.tan(repose_angle))
     return p_ho * (1.0 - (depth / z_o + 1.0) ** exponent)
 

@@ -44,7 +44,7 @@ from dolfinx_pfem.meshing.initial import WALL
 from dolfinx_pfem.meshing.layers import stack_layer
 from dolfinx_pfem.meshing.particles import ParticleMesh
 from dolfinx_pfem.meshing.quality import shape_metric
-from dolfinx_pfem.meshing.remesh import RemeshOptions, RemeshReport, remesh
+from dolfinx_pfem.meshing.remesh import RemeshOptions, RemeshReport, first_new_id, remesh
 from dolfinx_pfem.meshing.to_dolfinx import DolfinxMesh, to_dolfinx_mesh
 from dolfinx_pfem.meshing.transfer import locate_points, transfer_cells, transfer_nodal
 from dolfinx_pfem.particle_state import CELL_FIELDS, ParticleState, gather_state, load_state, with_new_material
@@ -320,11 +320,8 @@ class PfemDomain:
         state = gather_state(self.step, self.bundle, self.particles)
         outcome = None
         if self.comm.rank == 0:
-            first_id = int(state.mesh.particle_id.max(initial=-1)) + 1
-            if self.next_id is not None:
-                first_id = max(first_id, int(self.next_id))
             try:
-                layer = stack_layer(state.mesh, top, size, first_id, self.axisymmetric)
+                layer = stack_layer(state.mesh, top, size, first_new_id(state.mesh, self.next_id), self.axisymmetric)
             except ValueError as exc:
                 outcome = str(exc)
             else:

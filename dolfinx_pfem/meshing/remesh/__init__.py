@@ -22,11 +22,11 @@ with the helpers :mod:`.options`, :mod:`.sizes` (target sizes ``h``, the longest
 from .geometry import triangle_volumes
 from .locate import locate
 from .options import RemeshOptions
-from .pipeline import remesh
+from .pipeline import first_new_id, remesh
 from .report import RemeshReport
 from .sinks import Box, HalfPlane, below
 from .sizes import SizeField
 from .topology import pinch_vertices
 
-__all__ = ["SizeField", "HalfPlane", "Box", "below", "RemeshOptions", "RemeshReport", "remesh", "locate",
+__all__ = ["first_new_id", "SizeField", "HalfPlane", "Box", "below", "RemeshOptions", "RemeshReport", "remesh", "locate",
            "triangle_volumes", "pinch_vertices"]

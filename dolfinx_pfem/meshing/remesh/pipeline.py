@@ -25,7 +25,7 @@ from .triangulate import Triangulation, alpha_shape_volumes, locate_conflicts, t
 from .work import WorkMesh
 
 
-def _first_new_id(particles: ParticleMesh, next_id: int | None) -> int:
+def first_new_id(particles: ParticleMesh, next_id: int | None) -> int:
     """The first id for new particles: above every id used so far, and at least ``next_id``."""
     first = int(particles.particle_id.max()) + 1 if particles.num_points else 0
     return max(first, int(next_id)) if next_id is not None else first
@@ -131,7 +131,7 @@ def remesh(particles: ParticleMesh, target_size, options: RemeshOptions | None =
     timings = report.timings
     with timed(timings, "sink"):
         reference = reference_mesh(particles, sinks, options, report)
-    next_id = _first_new_id(particles, next_id)
+    next_id = first_new_id(particles, next_id)
     if reference.triangles.shape[0] == 0:                # nothing left (or nothing given)
         return ParticleMesh.empty(), _nothing_left(report, next_id, start)
     with timed(timings, "coarsen"):
