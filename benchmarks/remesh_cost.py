@@ -8,7 +8,8 @@ up to 0.3 h (a function of position, so every rank agrees): ~20 % of the nodes a
 re-inserted and ~15 % smoothed. One
 remesh = gather the state to rank 0, geometric remesh (its own split: sink, coarsening, removal,
 insertion, triangulation, classification, smoothing, output), transfer of nodal and cell data,
-distribution of the new mesh (`create_mesh`), building the step (spaces, forms, matrix, KSP), and
+distribution of the new mesh (`create_mesh`), building the step (spaces, forms bound to the code compiled
+for the first mesh, matrix, KSP), and
 loading the state. The amortised cost per step at remesh_every = N is step + remesh / N, with the
 step cost measured on the same mesh (Impl-Ex).
 
@@ -31,10 +32,12 @@ from mpi4py import MPI
 from record import write_record
 
 from dolfinx_pfem import material as mat
+from dolfinx_pfem.compiled_forms import FormCompiler
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.remesh import RemeshOptions
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
-from dolfinx_pfem.solver import DirichletCondition, MixedStep
+from dolfinx_pfem.linear_system import DirichletCondition
+from dolfinx_pfem.solver import MixedStep
 
 RESULTS = Path(__file__).resolve().parent / "results"
 WIDTH, HEIGHT = 1.0, 2.0
@@ -43,12 +46,17 @@ PHASES = ("gather", "remesh", "transfer", "distribute", "build", "load")
 EVERY = (1, 5, 20)
 
 
-def build(bundle) -> MixedStep:
+def builder():
+    """`build(bundle) -> MixedStep` with one `FormCompiler` for all its remeshes, as the scenes build their steps."""
     model = mat.DruckerPrager(shear_modulus=7e6, bulk_modulus=60e6, bulk_modulus_slope=0.0, friction=0.3,
                               cohesion=0.0, relaxation_time=2e-7)
     supports = [DirichletCondition(initial.AXIS, 0), DirichletCondition(initial.BOTTOM, 0),
                 DirichletCondition(initial.BOTTOM, 1)]
-    return MixedStep(bundle.mesh, bundle.facet_tags, "plane_strain", model, 2000.0, 9.81, supports)
+    forms = FormCompiler()
+
+    def build(bundle) -> MixedStep:
+        return MixedStep(bundle.mesh, bundle.facet_tags, "plane_strain", model, 2000.0, 9.81, supports, forms=forms)
+    return build
 
 
 def steps(domain: PfemDomain, count: int, dt: float = 1e-3) -> float:
@@ -74,7 +82,7 @@ def disturb(x: np.ndarray, size: float, amplitude: float = 0.3) -> None:
 def measure(nodes: int, repeats: int, case: str) -> dict:
     comm = MPI.COMM_WORLD
     size = float(np.sqrt(NODES_PER_INVERSE_SIZE2 / nodes))
-    domain = PfemDomain(comm, initial.rectangle(WIDTH, HEIGHT, size, comm=comm), build,
+    domain = PfemDomain(comm, initial.rectangle(WIDTH, HEIGHT, size, comm=comm), builder(),
                         RemeshSettings(target_size=size, every=0, options=RemeshOptions(min_quality=0.0)))
     steps(domain, 3)                                   # JIT, symbolic factorisation
     step_seconds = steps(domain, 3)

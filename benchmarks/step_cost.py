@@ -37,7 +37,8 @@ from dolfinx_pfem import material as mat
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.to_dolfinx import to_dolfinx_mesh
 from dolfinx_pfem.mu_i import MuI
-from dolfinx_pfem.solver import DirichletCondition, MixedStep
+from dolfinx_pfem.linear_system import DirichletCondition
+from dolfinx_pfem.solver import MixedStep
 from dolfinx_pfem.time_control import TimeControl, advance
 
 RESULTS = Path(__file__).resolve().parent / "results"

@@ -44,6 +44,7 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from dolfinx_pfem.compiled_forms import FormCompiler
 from dolfinx_pfem.forms.contact import (ContactCoefficients, contact_residual, contact_traction, nitsche_parts,
                                         nitsche_quantities, nodal_ds)
 
@@ -74,7 +75,7 @@ class ContactLayer:
     """One constraint per node: the P1 fields of `ContactCoefficients`, the Impl-Ex status and the tool (index per
     local node, −1 for none) they refer to. `suffix` names the layer's fields ("" for the closest tool)."""
 
-    def __init__(self, Q, V, penalty, young_modulus, suffix: str, nodes: int):
+    def __init__(self, Q, V, penalty, young_modulus, suffix: str, nodes: int, forms: FormCompiler):
         self.suffix = suffix
         self.coefficients = ContactCoefficients(
             gap=fem.Function(Q, name="gap" + suffix), normal=fem.Function(V, name="tool_normal" + suffix),
@@ -86,7 +87,7 @@ class ContactLayer:
             share=fem.Function(Q, name="contact_share" + suffix), penalty=penalty, young_modulus=young_modulus)
         self.coefficients.share.x.array[:] = 1.0
         # ∫_Γ a φ_i ds, exact for P1 a (2-point Gauss): the facets in contact at each node, `_contact_share`.
-        self.active_moment = fem.form(self.coefficients.active * ufl.TestFunction(Q)
+        self.active_moment = forms.form(f"contact.active_moment{suffix}", self.coefficients.active * ufl.TestFunction(Q)
                                       * ufl.ds(domain=Q.mesh, metadata={"quadrature_degree": 2}))
         self.status_active = np.zeros(nodes, dtype=bool)   # last Nitsche normal trial compressive
         self.friction_factor = np.ones(nodes)               # β_T of the step last prepared
@@ -117,18 +118,19 @@ class ContactState:
     """
 
     def __init__(self, msh, tools, penalty: float, young_modulus, recovery_speed: float | None = None, *,
-                 axisymmetric: bool = False):
+                 axisymmetric: bool = False, forms: FormCompiler | None = None):
         self.msh = msh
+        self.forms = forms or FormCompiler()
         self.tools = tools
         self.recovery_speed = recovery_speed
-        self.Q = fem.FunctionSpace(msh, ("Lagrange", 1))
-        self.V = fem.VectorFunctionSpace(msh, ("Lagrange", 1))
+        self.Q = self.forms.space(msh, ufl.FiniteElement("Lagrange", msh.ufl_cell(), 1))
+        self.V = self.forms.space(msh, ufl.VectorElement("Lagrange", msh.ufl_cell(), 1))
         self.q_dof = _node_to_dof(self.Q, msh)
         self.v_dof = _node_to_dof(self.V, msh)
         self.surface_radius = None
         self.weight = 1.0                               # dV_Γ / ds: 1 m of depth in plane strain
         q = ufl.TestFunction(self.Q)
-        self._facet_length = fem.form(q * nodal_ds(msh))
+        self._facet_length = self.forms.form("contact.facet_length", q * nodal_ds(msh))
         # Local nodes (ghosts too) on the exterior facets: the contact terms see only these, so the tools are
         # evaluated there alone (interior nodes hold no tool).
         self.boundary_nodes = np.flatnonzero(_assemble(self._facet_length)[self.q_dof] > 0.0)
@@ -136,12 +138,13 @@ class ContactState:
             self.surface_radius = fem.Function(self.Q, name="contact_radius")
             self.weight = 2.0 * np.pi * self.surface_radius
             radius = ufl.SpatialCoordinate(msh)[0]
-            self._radius_moment = fem.form(radius * q * ufl.ds(domain=msh, metadata={"quadrature_degree": 2}))
+            exact = ufl.ds(domain=msh, metadata={"quadrature_degree": 2})
+            self._radius_moment = self.forms.form("contact.radius_moment", radius * q * exact)
         n = msh.geometry.x.shape[0]
         penalty = fem.Constant(msh, PETSc.ScalarType(penalty))
-        self.layers = [ContactLayer(self.Q, self.V, penalty, young_modulus, "", n)]
+        self.layers = [ContactLayer(self.Q, self.V, penalty, young_modulus, "", n, self.forms)]
         if tools.has_corners:
-            self.layers.append(ContactLayer(self.Q, self.V, penalty, young_modulus, "_corner", n))
+            self.layers.append(ContactLayer(self.Q, self.V, penalty, young_modulus, "_corner", n, self.forms))
         self.frozen = False                             # Impl-Ex: the status is frozen over the step
         self._measure = None
 
@@ -178,9 +181,10 @@ class ContactState:
         q = ufl.TestFunction(self.Q)
         v = ufl.TestFunction(self.V)
         ds = nodal_ds(self.msh)
-        self._measure = fem.form(weight * q * ds)
+        form = self.forms.form
+        self._measure = form("contact.measure", weight * q * ds)
         # γ = γ0 E/h depends on the mesh and E only (the same for every layer).
-        self._gamma = fem.form(weight * nitsche_parts(self.msh, du, p, deviatoric_stress,
+        self._gamma = form("contact.gamma", weight * nitsche_parts(self.msh, du, p, deviatoric_stress,
                                                       self.layers[0].coefficients)["gamma"] * q * ds)
         for layer in self.layers:
             c = layer.coefficients
@@ -189,10 +193,10 @@ class ContactState:
             traction = contact_traction(self.msh, du, p, deviatoric_stress, c, frozen)
             layer.force_expression = weight * ufl.dot(traction, v) * ds
             layer.forms = {
-                "normal_trial": fem.form(weight * normal_trial * q * ds),
-                "normal_stress": fem.form(weight * parts["normal_stress"] * q * ds),
-                "shear_stress": fem.form(weight * parts["shear_stress"] * q * ds),
-                "force": fem.form(layer.force_expression),
+                "normal_trial": form(f"contact.normal_trial{layer.suffix}", weight * normal_trial * q * ds),
+                "normal_stress": form(f"contact.normal_stress{layer.suffix}", weight * parts["normal_stress"] * q * ds),
+                "shear_stress": form(f"contact.shear_stress{layer.suffix}", weight * parts["shear_stress"] * q * ds),
+                "force": form(f"contact.force{layer.suffix}", layer.force_expression),
             }
 
     # ---------------------------------------------------------------- before a solve

@@ -26,6 +26,7 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from dolfinx_pfem.compiled_forms import FormCompiler
 from dolfinx_pfem.forms.kinematics import Kinematics
 from dolfinx_pfem.linear_system import ksp_with_options
 
@@ -41,13 +42,15 @@ class FluidityField:
     """The fluidity problem of one mesh: DG0 g, the flux matrix assembled once per step, the reaction and the
     source of each Newton iteration set per cell (a DG0 mass matrix is diagonal)."""
 
-    def __init__(self, msh, kinematics: Kinematics, cooperativity_length: float):
+    def __init__(self, msh, kinematics: Kinematics, cooperativity_length: float, forms: FormCompiler | None = None):
         self.comm = msh.comm
         self.msh = msh
         self.axisymmetric = kinematics.axisymmetric
-        self.space = fem.FunctionSpace(msh, ("DG", 0))
+        forms = forms or FormCompiler()
+        cell = msh.ufl_cell()
+        self.space = forms.space(msh, ufl.FiniteElement("DG", cell, 0))
         self.fluidity = fem.Function(self.space, name="fluidity")
-        self.centroids = fem.Function(fem.VectorFunctionSpace(msh, ("DG", 0)), name="centroids")
+        self.centroids = fem.Function(forms.space(msh, ufl.VectorElement("DG", cell, 0)), name="centroids")
         self.cell_nodes = msh.geometry.dofmap.array.reshape(-1, 3)
         self.owned = msh.topology.index_map(2).size_local
         self.iterations = 0
@@ -58,7 +61,7 @@ class FluidityField:
         # The zero mass term puts every cell's diagonal in the sparsity, also a cell with no neighbour.
         no_mass = fem.Constant(msh, PETSc.ScalarType(0.0))
         w = kinematics.volume_weight()
-        self.flux = fem.form(w * transmissibility * ufl.jump(g) * ufl.jump(phi) * ufl.dS
+        self.flux = forms.form("fluidity.flux", w * transmissibility * ufl.jump(g) * ufl.jump(phi) * ufl.dS
                              + w * no_mass * g * phi * ufl.dx)
         self.A = fem_petsc.create_matrix(self.flux)
         self.b = self.fluidity.vector.duplicate()

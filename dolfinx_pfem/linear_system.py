@@ -8,9 +8,27 @@ analysis; only the values are assembled again.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 from petsc4py import PETSc
+
+from dolfinx_pfem.compiled_forms import FormCompiler
+
+
+@dataclass(frozen=True)
+class DirichletCondition:
+    """A fixed displacement component on tagged boundary facets (slip walls, symmetry axis, closed gate).
+
+    Attributes:
+        marker: facet tag value.
+        component: 0 for x (r), 1 for y (z).
+    """
+
+    marker: int
+    component: int
+
 
 DEFAULT_PETSC_OPTIONS = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
 
@@ -36,16 +54,18 @@ class LinearSystem:
     Args:
         space: the step's mixed space (Δu, p).
         facet_tags: boundary facet tags of the supports.
-        dirichlet: the supports (`solver.DirichletCondition`: a facet marker and a displacement component).
+        dirichlet: the supports (`DirichletCondition`: a facet marker and a displacement component).
         residual: UFL residual F of the step.
         jacobian: UFL Jacobian J = ∂F/∂(Δu, p).
         petsc_options: options of the KSP (MUMPS LU by default).
     """
 
-    def __init__(self, space, facet_tags, dirichlet, residual, jacobian, petsc_options: dict | None = None):
+    def __init__(self, space, facet_tags, dirichlet, residual, jacobian, petsc_options: dict | None = None,
+                 forms: FormCompiler | None = None):
         msh = space.mesh
-        self.residual = fem.form(residual)
-        self.jacobian = fem.form(jacobian)
+        forms = forms or FormCompiler()
+        self.residual = forms.form("step.residual", residual)
+        self.jacobian = forms.form("step.jacobian", jacobian)
         msh.topology.create_connectivity(1, 2)
         self.bcs = []
         #: (marker, component) → the constrained dofs of that support, local indices of the mixed space.

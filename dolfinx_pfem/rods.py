@@ -147,15 +147,17 @@ class RodCoupling:
         self.tool_direction = fem.Function(contact.V, name="rod_tool_direction")
         sensitivity = ufl.derivative(contact_residual, c.gap, self.gap_direction) \
             + ufl.derivative(contact_residual, c.tool_increment, self.tool_direction)
-        self.sensitivity = fem.form(sensitivity)
+        self.sensitivity = step.forms.form("rods.sensitivity", sensitivity)
         self.vector = fem_petsc.create_vector(self.sensitivity)
         self.response = step.solution.vector.duplicate()
         # The nodal contact forces (closest-tool layer) are affine in the solution, the gap and the tool increment
         # under Impl-Ex: their derivatives give the loads' change along every direction by matrix products.
         force = contact.layers[0].force_expression
-        self.load_sensitivity = [fem.form(ufl.derivative(force, unknown, ufl.TrialFunction(space)))
-                                 for unknown, space in ((step.solution, step.W), (c.gap, contact.Q),
-                                                        (c.tool_increment, contact.V))]
+        self.load_sensitivity = [step.forms.form(f"rods.load_sensitivity.{name}",
+                                                 ufl.derivative(force, unknown, ufl.TrialFunction(space)))
+                                 for name, unknown, space in (("solution", step.solution, step.W),
+                                                              ("gap", c.gap, contact.Q),
+                                                              ("tool_increment", c.tool_increment, contact.V))]
         self.load_matrices = [fem_petsc.create_matrix(form) for form in self.load_sensitivity]
         self.force_change = fem.Function(contact.V, name="rod_force_change")
         self.owned = step.msh.geometry.index_map().size_local

@@ -1,9 +1,10 @@
 """One updated-Lagrangian time step of the stabilised P1-P1 mixed u-p problem.
 
 A `MixedStep` owns everything that lives as long as one mesh: the mixed space, the state (velocity,
-pressure, cellwise deviatoric stress and plastic history), the compiled forms and their linear system
+pressure, cellwise deviatoric stress and plastic history), the forms and their linear system
 (`linear_system.LinearSystem`: matrix, supports, KSP). Between remeshes the topology is fixed: the nodes
 are moved in place in ``mesh.geometry.x`` and the same forms, matrix and factorisation structure are reused.
+After a remesh the new step's forms are bound to the code compiled for the first mesh (`compiled_forms`).
 
 A step is `solve(dt)` followed by `commit()` (constitutive update at the cells, new velocity and
 pressure, nodes moved). With the Impl-Ex scheme `solve` is one assembly and one linear solve with
@@ -25,10 +26,11 @@ from dolfinx import fem
 from dolfinx.fem import petsc as fem_petsc
 
 from dolfinx_pfem import material as mat
+from dolfinx_pfem.compiled_forms import FormCompiler
 from dolfinx_pfem.contact import ContactState
 from dolfinx_pfem.fluidity import FluidityField
 from dolfinx_pfem.integrator import Integrator
-from dolfinx_pfem.linear_system import LinearSystem
+from dolfinx_pfem.linear_system import DirichletCondition, LinearSystem
 from dolfinx_pfem.newton import ReturnMapLinearisation, newton_iterations
 from dolfinx_pfem.rods import RodCoupling
 from dolfinx_pfem.forms import mixed_up
@@ -38,19 +40,6 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 SCHEMES = ("implex", "implicit")
-
-
-@dataclass(frozen=True)
-class DirichletCondition:
-    """A fixed displacement component on tagged boundary facets (slip walls, symmetry axis, closed gate).
-
-    Attributes:
-        marker: facet tag value.
-        component: 0 for x (r), 1 for y (z).
-    """
-
-    marker: int
-    component: int
 
 
 @dataclass
@@ -103,13 +92,16 @@ class MixedStep:
         rods: free rods among the tools (`rods.RodSystem`), solved with the step (Impl-Ex only), or None.
         surface_load: external virtual work of boundary loads on Ω_n, a function of the velocity test function
             returning a UFL form (N·m per metre in plane strain), or None; e.g. the side pressure of a layer.
+        forms: the run's `FormCompiler`, shared by the steps of all its meshes so each form is compiled once (None:
+            a new one).
     """
 
     def __init__(self, msh, facet_tags, model: str, material: mat.DruckerPrager, density: float, gravity: float,
                  dirichlet: list[DirichletCondition], petsc_options: dict | None = None, stabilised: bool = True,
                  scheme: str = "implex", integrator: Integrator | None = None, max_iterations: int = 25,
                  tolerance: float = 1e-6, tools=None, contact_penalty: float = 10.0,
-                 contact_recovery_speed: float | None = None, rods=None, surface_load=None):
+                 contact_recovery_speed: float | None = None, rods=None, surface_load=None,
+                 forms: FormCompiler | None = None):
         if scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
         if scheme == "implicit" and not isinstance(material, mat.DruckerPrager):
@@ -123,6 +115,7 @@ class MixedStep:
         self.tolerance = tolerance
         self.comm = msh.comm
         self.material = material
+        self.forms = forms or FormCompiler()
         self.kinematics = Kinematics(msh, model)
         self.timings = StepTimings()
         self._build_spaces()
@@ -151,13 +144,13 @@ class MixedStep:
                 self.rods = RodCoupling(self, rods, contact_part)
         jacobian = ufl.derivative(residual, self.solution, ufl.TrialFunction(self.W))
         self._build_power_forms(deviatoric, increment, pressure)
-        self.system = LinearSystem(self.W, facet_tags, dirichlet, residual, jacobian, petsc_options)
+        self.system = LinearSystem(self.W, facet_tags, dirichlet, residual, jacobian, petsc_options, self.forms)
         self.correction = fem.Function(self.W)
         self.force_scale = self._weight_load_norm(test[0])
         # The nonlocal μ(I) law's fluidity g, solved with the constitutive update (dolfinx_pfem/fluidity.py).
         self.fluidity = None
         if getattr(material, "nonlocal_amplitude", 0.0) > 0.0:
-            self.fluidity = FluidityField(msh, self.kinematics, material.cooperativity_length)
+            self.fluidity = FluidityField(msh, self.kinematics, material.cooperativity_length, self.forms)
         self._update_geometry_coefficients()
 
     def _build_spaces(self):
@@ -165,11 +158,12 @@ class MixedStep:
         cell → geometry nodes and geometry node → dofs of W."""
         msh = self.msh
         cell = msh.ufl_cell()
-        self.W = fem.FunctionSpace(msh, ufl.MixedElement([ufl.VectorElement("Lagrange", cell, 1),
-                                                           ufl.FiniteElement("Lagrange", cell, 1)]))
-        self.S4 = fem.VectorFunctionSpace(msh, ("DG", 0), dim=4)
-        self.S16 = fem.VectorFunctionSpace(msh, ("DG", 0), dim=16)
-        self.S = fem.FunctionSpace(msh, ("DG", 0))
+        space = self.forms.space
+        self.W = space(msh, ufl.MixedElement([ufl.VectorElement("Lagrange", cell, 1),
+                                             ufl.FiniteElement("Lagrange", cell, 1)]))
+        self.S4 = space(msh, ufl.VectorElement("DG", cell, 0, dim=4))
+        self.S16 = space(msh, ufl.VectorElement("DG", cell, 0, dim=16))
+        self.S = space(msh, ufl.FiniteElement("DG", cell, 0))
         cells = msh.topology.index_map(2)
         self.num_cells = cells.size_local + cells.num_ghosts
         self.num_owned_cells = cells.size_local
@@ -257,7 +251,7 @@ class MixedStep:
         shear = self.coefficients.shear_modulus
         young = 9.0 * self.bulk_modulus * shear / (3.0 * self.bulk_modulus + shear)
         self.contact = ContactState(self.msh, tools, penalty, young, recovery_speed,
-                                    axisymmetric=self.kinematics.axisymmetric)
+                                    axisymmetric=self.kinematics.axisymmetric, forms=self.forms)
         frozen = self.scheme == "implex"
         contact_part = self.contact.residual(increment, pressure, facet_deviatoric, test_velocity, frozen=frozen)
         self.contact.build_forms(increment, pressure, facet_deviatoric, frozen=frozen)
@@ -268,19 +262,20 @@ class MixedStep:
         kinetic energy at t_n, J (per metre of depth in plane strain)."""
         c, msh, weight = self.coefficients, self.msh, self.kinematics.volume_weight()
         dx = ufl.Measure("dx", domain=msh)
-        self._power_forms = {
-            "internal": fem.form(mixed_up.deviatoric_work(self.kinematics, msh, deviatoric / self.dt, increment)
-                                 + weight * pressure * self.kinematics.div(increment) / self.dt * dx),
-            "gravity": fem.form(weight * c.density * ufl.inner(c.gravity, increment) / self.dt * dx),
-        }
+        internal = (mixed_up.deviatoric_work(self.kinematics, msh, deviatoric / self.dt, increment)
+                    + weight * pressure * self.kinematics.div(increment) / self.dt * dx)
+        gravity = weight * c.density * ufl.inner(c.gravity, increment) / self.dt * dx
+        self._power_forms = {"internal": self.forms.form("power.internal", internal),
+                             "gravity": self.forms.form("power.gravity", gravity)}
         velocity_old = ufl.split(self.old)[0]
-        self._kinetic_energy_form = fem.form(0.5 * c.density * weight * ufl.inner(velocity_old, velocity_old) * dx)
+        kinetic = 0.5 * c.density * weight * ufl.inner(velocity_old, velocity_old) * dx
+        self._kinetic_energy_form = self.forms.form("kinetic_energy", kinetic)
 
     def _weight_load_norm(self, test_velocity) -> float:
         """‖weight's load vector‖₂, N: the scale of the implicit scheme's Newton tolerance (0 without gravity)."""
         c, dx = self.coefficients, ufl.dx(domain=self.msh)
         load = -c.density * ufl.inner(c.gravity, test_velocity) * self.kinematics.volume_weight() * dx
-        load_vector = fem_petsc.assemble_vector(fem.form(load))
+        load_vector = fem_petsc.assemble_vector(self.forms.form("weight_load", load))
         load_vector.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         norm = load_vector.norm()
         load_vector.destroy()
@@ -567,7 +562,7 @@ class MixedStep:
     def volume(self) -> float:
         """Volume of Ω_n, m³ (m² per metre of depth in plane strain)."""
         one = fem.Constant(self.msh, PETSc.ScalarType(1.0))
-        form = fem.form(one * self.kinematics.volume_weight() * ufl.Measure("dx", domain=self.msh))
+        form = self.forms.form("volume", one * self.kinematics.volume_weight() * ufl.Measure("dx", domain=self.msh))
         return self.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
 
     def _store_reactions(self):

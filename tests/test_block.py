@@ -27,7 +27,8 @@ from mpi4py import MPI
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.to_dolfinx import to_dolfinx_mesh
-from dolfinx_pfem.solver import DirichletCondition, MixedStep
+from dolfinx_pfem.linear_system import DirichletCondition
+from dolfinx_pfem.solver import MixedStep
 from dolfinx_pfem.time_control import TimeControl, advance
 
 SYMMETRY, FLOOR, FREE = initial.AXIS, initial.FLOOR, initial.FREE_SURFACE

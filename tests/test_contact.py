@@ -15,7 +15,8 @@ from dolfinx_pfem import material as mat
 from dolfinx_pfem.analytic import janssen_wall_pressure
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.to_dolfinx import to_dolfinx_mesh
-from dolfinx_pfem.solver import DirichletCondition, MixedStep
+from dolfinx_pfem.linear_system import DirichletCondition
+from dolfinx_pfem.solver import MixedStep
 from dolfinx_pfem.time_control import TimeControl, advance
 from dolfinx_pfem.tools import CylinderWall, Drum, Plane, Ramp, ToolSet
 

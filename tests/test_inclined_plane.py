@@ -22,7 +22,8 @@ from dolfinx import mesh as dmesh
 from mpi4py import MPI
 
 from dolfinx_pfem.mu_i import MuI
-from dolfinx_pfem.solver import DirichletCondition, MixedStep
+from dolfinx_pfem.linear_system import DirichletCondition
+from dolfinx_pfem.solver import MixedStep
 
 DEPTH, CELL = 0.05, 0.0025          # m: h and the square cells' side (20 over the depth)
 DENSITY, GRAVITY = 1500.0, 9.81     # bulk kg/m³, m/s²

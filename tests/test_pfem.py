@@ -13,7 +13,8 @@ from dolfinx_pfem import material as mat
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.remesh import Box, RemeshOptions
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
-from dolfinx_pfem.solver import DirichletCondition, MixedStep
+from dolfinx_pfem.linear_system import DirichletCondition
+from dolfinx_pfem.solver import MixedStep
 
 DENSITY, GRAVITY = 2000.0, 9.81
 

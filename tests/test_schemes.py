@@ -14,7 +14,8 @@ from mpi4py import MPI
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.errors import SimulationError
 from dolfinx_pfem.integrator import Integrator
-from dolfinx_pfem.solver import DirichletCondition, MixedStep
+from dolfinx_pfem.linear_system import DirichletCondition
+from dolfinx_pfem.solver import MixedStep
 from dolfinx_pfem.time_control import TimeControl, advance
 
 FLOOR = 3

@@ -13,7 +13,8 @@ from petsc4py import PETSc
 
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.forms.ppp import pressure_projection
-from dolfinx_pfem.solver import DirichletCondition, MixedStep
+from dolfinx_pfem.linear_system import DirichletCondition
+from dolfinx_pfem.solver import MixedStep
 from dolfinx_pfem.time_control import TimeControl, advance
 
 LEFT, RIGHT, BOTTOM = 1, 2, 3

@@ -32,7 +32,8 @@ from mpi4py import MPI
 
 from dolfinx_pfem import material as mat
 from dolfinx_pfem.checkerboard import checkerboard_index
-from dolfinx_pfem.solver import DirichletCondition, MixedStep
+from dolfinx_pfem.linear_system import DirichletCondition
+from dolfinx_pfem.solver import MixedStep
 
 CLAMP = 1
 LENGTH, THICKNESS = 10.0, 1.0

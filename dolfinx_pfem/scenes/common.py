@@ -7,10 +7,12 @@ from typing import Callable
 from mpi4py import MPI
 
 from dolfinx_pfem import material as mat
+from dolfinx_pfem.compiled_forms import FormCompiler
 from dolfinx_pfem.config import Case
 from dolfinx_pfem.integrator import Integrator
 from dolfinx_pfem.mu_i import MuI
-from dolfinx_pfem.solver import DirichletCondition, MixedStep
+from dolfinx_pfem.linear_system import DirichletCondition
+from dolfinx_pfem.solver import MixedStep
 
 
 def material_model(case: Case) -> mat.DruckerPrager | MuI:
@@ -32,13 +34,14 @@ def step_builder(case: Case, supports: list[DirichletCondition], tools, rods=Non
     model = material_model(case)
     solver = case.solver
     integrator = Integrator(solver.integrator, solver.bossak_alpha)
+    forms = FormCompiler()      # every remesh's step binds its new mesh to the forms compiled for the first
 
     def build(bundle) -> MixedStep:
         return MixedStep(bundle.mesh, bundle.facet_tags, case.model, model, case.material.density, case.gravity,
                          supports, petsc_options=solver.petsc_options, scheme=solver.scheme, integrator=integrator,
                          max_iterations=solver.max_iterations, tolerance=solver.tolerance, tools=tools,
                          contact_penalty=case.contact.penalty,
-                         contact_recovery_speed=case.contact.recovery_speed, rods=rods)
+                         contact_recovery_speed=case.contact.recovery_speed, rods=rods, forms=forms)
 
     return build
 

@@ -69,7 +69,7 @@ from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
 from dolfinx_pfem.scenes.common import step_builder
 from dolfinx_pfem.scenes.loop import Scene, TimeLoop, time_control
-from dolfinx_pfem.solver import DirichletCondition
+from dolfinx_pfem.linear_system import DirichletCondition
 from dolfinx_pfem.tools import Plane, ToolSet
 
 TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "kinetic_energy_j", "max_velocity_m_s", "front_m", "height_m",

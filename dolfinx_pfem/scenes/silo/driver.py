@@ -51,7 +51,8 @@ from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
 from dolfinx_pfem.scenes.silo.filling import Filling
 from dolfinx_pfem.scenes.silo.design import design_figure, design_pressures
 from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
-from dolfinx_pfem.solver import DirichletCondition, MixedStep
+from dolfinx_pfem.linear_system import DirichletCondition
+from dolfinx_pfem.solver import MixedStep
 from dolfinx_pfem.tools import silo_tools
 
 TIMESERIES_COLUMNS = ["time_s", "dt_s", "nodes", "kinetic_energy_j", "max_velocity_m_s", "gravity_m_s2",
