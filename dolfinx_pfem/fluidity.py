@@ -28,7 +28,7 @@ from petsc4py import PETSc
 
 from dolfinx_pfem.compiled_forms import FormCompiler
 from dolfinx_pfem.forms.kinematics import Kinematics
-from dolfinx_pfem.linear_system import ksp_with_options
+from dolfinx_pfem.linear_system import ksp_with_options, release_vectors
 
 TOLERANCE = 1e-4        # Newton stops when max |Δg| ≤ TOLERANCE · max g (or all g are 0): 3–4 iterations
 MAX_ITERATIONS = 20
@@ -107,3 +107,4 @@ class FluidityField:
     def destroy(self) -> None:
         for handle in (self.ksp, self.A, self.b, self.flux_diagonal, self.diagonal):
             handle.destroy()
+        release_vectors(self.fluidity)

@@ -33,6 +33,14 @@ class DirichletCondition:
 DEFAULT_PETSC_OPTIONS = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
 
 
+def release_vectors(*functions: fem.Function) -> None:
+    """Destroy the PETSc vectors DOLFINx wrapped around these functions' arrays (`Function.vector`, with their
+    ghost maps): DOLFINx 0.5.2 does not free them with the function, so every rebuilt step left its own behind
+    (tests/test_memory.py). Call it when the functions are no longer used (collective)."""
+    for function in functions:
+        function.vector.destroy()
+
+
 def ksp_with_options(comm, matrix: PETSc.Mat, options: dict, prefix: str) -> PETSc.KSP:
     """A KSP on `matrix` set from `options` under its own `prefix`; the options are taken out of PETSc's global
     database again, so no later solver inherits them."""

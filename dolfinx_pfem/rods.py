@@ -38,6 +38,8 @@ from dolfinx.fem import petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from dolfinx_pfem.linear_system import release_vectors
+
 #: Components of a rod's increment q: translation x, translation y, rotation.
 COMPONENTS = 3
 #: Pairs (rod–wall, rod–rod) farther apart than this many rod radii plus their predicted travel are not checked.
@@ -371,6 +373,7 @@ class RodCoupling:
             matrix.destroy()
         self.vector.destroy()
         self.response.destroy()
+        release_vectors(self.gap_direction, self.tool_direction, self.force_change)
 
     def commit(self, dt: float) -> None:
         """Move the rods by the increments of the accepted step."""

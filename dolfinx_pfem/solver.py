@@ -30,7 +30,7 @@ from dolfinx_pfem.compiled_forms import FormCompiler
 from dolfinx_pfem.contact import ContactState
 from dolfinx_pfem.fluidity import FluidityField
 from dolfinx_pfem.integrator import Integrator
-from dolfinx_pfem.linear_system import DirichletCondition, LinearSystem
+from dolfinx_pfem.linear_system import DirichletCondition, LinearSystem, release_vectors
 from dolfinx_pfem.newton import ReturnMapLinearisation, newton_iterations
 from dolfinx_pfem.rods import RodCoupling
 from dolfinx_pfem.forms import mixed_up
@@ -587,6 +587,7 @@ class MixedStep:
     def destroy(self):
         """Free the PETSc objects (collective)."""
         self.system.destroy()
+        release_vectors(self.solution, self.correction)
         if self.rods is not None:
             self.rods.destroy()
         if self.fluidity is not None:
