@@ -258,8 +258,8 @@ class MixedStep:
         return contact_part
 
     def _build_power_forms(self, deviatoric, increment, pressure):
-        """Powers of the step at its solution (v = Δu/Δt on Ω_n), W, for the energy balance of `commit`, and the
-        kinetic energy at t_n, J (per metre of depth in plane strain)."""
+        """Powers of the step at its solution (v = Δu/Δt on Ω_n), W, for the energy balance of `commit`, the
+        kinetic energy at t_n, J, and the volume of Ω_n, m³ (per metre of depth in plane strain)."""
         c, msh, weight = self.coefficients, self.msh, self.kinematics.volume_weight()
         dx = ufl.Measure("dx", domain=msh)
         internal = (mixed_up.deviatoric_work(self.kinematics, msh, deviatoric / self.dt, increment)
@@ -270,6 +270,7 @@ class MixedStep:
         velocity_old = ufl.split(self.old)[0]
         kinetic = 0.5 * c.density * weight * ufl.inner(velocity_old, velocity_old) * dx
         self._kinetic_energy_form = self.forms.form("kinetic_energy", kinetic)
+        self._volume_form = self.forms.form("volume", fem.Constant(msh, PETSc.ScalarType(1.0)) * weight * dx)
 
     def _weight_load_norm(self, test_velocity) -> float:
         """‖weight's load vector‖₂, N: the scale of the implicit scheme's Newton tolerance (0 without gravity)."""
@@ -561,9 +562,7 @@ class MixedStep:
 
     def volume(self) -> float:
         """Volume of Ω_n, m³ (m² per metre of depth in plane strain)."""
-        one = fem.Constant(self.msh, PETSc.ScalarType(1.0))
-        form = self.forms.form("volume", one * self.kinematics.volume_weight() * ufl.Measure("dx", domain=self.msh))
-        return self.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
+        return self._assemble_scalar(self._volume_form)
 
     def _store_reactions(self):
         """Keep the step residual at the solution (evaluated on Ω_n with the step's coefficients).
