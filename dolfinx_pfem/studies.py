@@ -365,30 +365,19 @@ def run_study(name: str, base: str | None = None, outdir: Path | None = None, ov
     numerically (after the table and the figures of the others are written).
     """
     study, runs = plan(name, base, overrides, values)
-    outdir = Path(outdir) if outdir is not None else Path("results") / f"study-{study.name}"
-    if outdir.exists() and not outdir.is_dir():
-        raise ConfigError(f"--out {str(outdir)!r}: exists and is not a directory")
+    outdir = study_directory(study, outdir)
 
     from mpi4py import MPI  # lazily: listing the studies must not need MPI or DOLFINx
 
     from dolfinx_pfem import scenes
 
     comm = MPI.COMM_WORLD
-    for _, _, case in runs:
-        scenes.validate(case)
-
-    created, error, done, stopped = (_prepare_run_directories(runs, outdir, reuse) if comm.rank == 0
-                                     else (False, None, {}, set()))
-    error, done, stopped = comm.bcast((error, done, stopped), root=0)
-    if error is not None:
-        raise ConfigError(error)
-    comm.Barrier()
-
+    created, done, stopped = prepare_study(comm, runs, outdir, reuse)
     rows, failed, results = [], [], []
     for number, (label, value, case) in enumerate(runs, start=1):
         rundir = outdir / label
         if comm.rank == 0 and echo:
-            print(f"study {study.name} [{number}/{len(runs)}]: {study.key} = {value:g} -> {rundir}/", flush=True)
+            echo_start(study, number, len(runs), value, rundir)
         summary, status = done.get(label), "ok"
         try:
             if label in stopped:
@@ -407,32 +396,77 @@ def run_study(name: str, base: str | None = None, outdir: Path | None = None, ov
         gc.collect()  # PETSc/DOLFINx destructors are collective: run them on all ranks together
         comm.Barrier()
         if comm.rank == 0:
-            if summary is not None and summary.get("stopped_because"):
-                status = f"ok: {summary['stopped_because']}"
-            try:
-                row = headline(study, value, case, summary, rundir, status)
-            except Exception as exc:  # noqa: BLE001 - rank 0 alone must not die while the others go on
-                row = {study.column: value, "status": f"{status}; headline failed: {exc!r}"}
-            rows.append(row)
+            rows.append(study_row(study, value, case, summary, rundir, status))
             results.append((label, value, case, summary, rundir))
             if echo:
-                print(f"  {label}: " + ", ".join(f"{k} = {row[k]:.4g}" for k in _ECHO if isinstance(row.get(k), float))
-                      + f" ({status})", flush=True)
+                echo_row(label, rows[-1])
             write_table(outdir / f"{study.name}.csv", rows)   # after every run: a long study keeps its rows
+    return finish_study(comm, study, base, overrides, rows, results, outdir, failed, len(runs))
 
+
+def study_directory(study: Study, outdir: Path | None, option: str = "--out") -> Path:
+    """The study's directory: `outdir`, by default ``results/study-<name>``; ConfigError naming `option` when it
+    is a file."""
+    outdir = Path(outdir) if outdir is not None else Path("results") / f"study-{study.name}"
+    if outdir.exists() and not outdir.is_dir():
+        raise ConfigError(f"{option} {str(outdir)!r}: exists and is not a directory")
+    return outdir
+
+
+def prepare_study(comm, runs, outdir: Path, reuse: bool, option: str = "--out"):
+    """Collective: every case validated by its scene, then each run's directory with its resolved case.toml
+    (`_prepare_run_directories`; ConfigError naming `option` on every rank when it cannot be written). Returns
+    (whether rank 0 created `outdir`, {label: summary} of the runs `reuse` reads, the labels `reuse` resumes)."""
+    from dolfinx_pfem import scenes
+
+    for _, _, case in runs:
+        scenes.validate(case)
+    created, error, done, stopped = (_prepare_run_directories(runs, outdir, reuse, option) if comm.rank == 0
+                                     else (False, None, {}, set()))
+    error, done, stopped = comm.bcast((error, done, stopped), root=0)
+    if error is not None:
+        raise ConfigError(error)
+    comm.Barrier()
+    return created, done, stopped
+
+
+def study_row(study: Study, value: float, case, summary: dict | None, rundir: Path, status: str) -> dict:
+    """The run's row of the study's table (rank 0): `headline`, with the status "ok: <why>" when an ok run stopped
+    before its end; a headline that fails leaves the value and the status with the error."""
+    if status == "ok" and summary is not None and summary.get("stopped_because"):
+        status = f"ok: {summary['stopped_because']}"
+    try:
+        return headline(study, value, case, summary, rundir, status)
+    except Exception as exc:  # noqa: BLE001 - rank 0 alone must not die while the others go on
+        return {study.column: value, "status": f"{status}; headline failed: {exc!r}"}
+
+
+def echo_start(study: Study, number: int, count: int, value: float, rundir: Path) -> None:
+    print(f"study {study.name} [{number}/{count}]: {study.key} = {value:g} -> {rundir}/", flush=True)
+
+
+def echo_row(label: str, row: dict) -> None:
+    print(f"  {label}: " + ", ".join(f"{k} = {row[k]:.4g}" for k in _ECHO if isinstance(row.get(k), float))
+          + f" ({row['status']})", flush=True)
+
+
+def finish_study(comm, study: Study, base, overrides, rows, results, outdir: Path, failed: list[str], count: int,
+                 what: str = "failed") -> dict:
+    """Collective: the study's record and figures (`_write_record_and_figures`); returns the result of
+    `run_study`, or raises SimulationError naming the `failed` runs (`what` they did) after writing them."""
     figures = _write_record_and_figures(comm, study, base, overrides, rows, results, outdir)
     result = {"outdir": outdir, "table": outdir / f"{study.name}.csv", "figures": figures, "rows": rows,
               "failed": comm.bcast(failed, root=0)}
     if result["failed"]:
-        raise SimulationError(f"study {study.name}: {len(result['failed'])} of {len(runs)} runs failed "
+        raise SimulationError(f"study {study.name}: {len(result['failed'])} of {count} runs {what} "
                               f"(the table {result['table']} has their status): " + "; ".join(result["failed"]))
     return result
 
 
-def _prepare_run_directories(runs, outdir: Path, reuse: bool):
+def _prepare_run_directories(runs, outdir: Path, reuse: bool, option: str):
     """Rank 0: each run's directory with its resolved case.toml; returns (whether `outdir` was created here,
-    a ConfigError message or None, {label: summary} of the runs `reuse` reads instead of running, the labels
-    of the runs `reuse` resumes from their checkpoint)."""
+    a ConfigError message naming `option` or None, {label: summary} of the runs `reuse` reads instead of
+    running, the labels of the runs `reuse` resumes from their checkpoint)."""
     created, error, done, stopped = not outdir.exists(), None, {}, set()
     try:
         for label, _, case in runs:
@@ -451,7 +485,7 @@ def _prepare_run_directories(runs, outdir: Path, reuse: bool):
     except OSError as exc:
         if created:
             shutil.rmtree(outdir, ignore_errors=True)
-        error = f"--out {str(outdir)!r}: cannot write ({exc.strerror or exc})"
+        error = f"{option} {str(outdir)!r}: cannot write ({exc.strerror or exc})"
     return created, error, done, stopped
 
 
