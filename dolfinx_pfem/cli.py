@@ -92,6 +92,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="keep a run whose directory already holds its summary.json for the same case.toml, "
                         "continue one that holds a checkpoint (resume an interrupted study, add values to a "
                         "finished one)")
+    p.add_argument("--jobs", metavar="N", type=int, default=None,
+                   help="run N cases at once, each a process of its own with one BLAS thread (default 1: one "
+                        "after the other in this process); not under mpirun")
+    p.add_argument("--plan", metavar="DIR", type=Path, default=None,
+                   help="run nothing: validate every case, write DIR/<run>/case.toml and DIR/commands.txt (one "
+                        "shell command per run, for xargs -P or a SLURM job array)")
+    p.add_argument("--collect", metavar="DIR", type=Path, default=None,
+                   help="run nothing: write the table, record and figures of the runs planned in DIR by --plan "
+                        "(exit 1 naming the runs that failed or have not finished)")
     _add_set(p)
 
     _add_run_directory(sub, "report", "recompute a finished silo run's discharge results and figures from its files",
@@ -167,17 +176,52 @@ def cmd_resume(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_study_options(args: argparse.Namespace) -> None:
+    """ConfigError for options of `study` that do not go together."""
+    modes = [f"{option} {value}" if option == "--jobs" else f"{option} {str(value)!r}"
+             for option, value in (("--jobs", args.jobs), ("--plan", args.plan), ("--collect", args.collect))
+             if value is not None]
+    if len(modes) > 1:
+        raise ConfigError(f"{modes[0]} and {modes[1]}: choose one (--jobs runs the study, --plan writes its runs' "
+                          "commands, --collect reads their results)")
+    if args.plan is None and args.collect is None:
+        return
+    if args.out is not None:
+        raise ConfigError(f"--out {str(args.out)!r} with {modes[0]}: that DIR is the study's directory")
+    if args.reuse:
+        raise ConfigError(f"--reuse with {modes[0]}: --reuse applies to a study that runs (with or without --jobs)")
+    if args.collect is not None and (args.case or args.overrides or args.values):
+        given = "--case" if args.case else "--set" if args.overrides else "--values"
+        raise ConfigError(f"{given} with {modes[0]}: the study's case, --set and --values are those of its plan "
+                          f"({str(args.collect / 'plan.json')!r})")
+
+
 def cmd_study(args: argparse.Namespace) -> int:
+    from dolfinx_pfem import study_runs
     from dolfinx_pfem.studies import parse_values, plan, run_study
 
-    values = parse_values(args.values)
-    plan(args.name, args.case, args.overrides, values)  # all validation before MPI, DOLFINx or any output
-    try:
-        result = run_study(args.name, args.case, args.out, args.overrides, values, echo=_env_rank() == 0,
-                           reuse=args.reuse)
-    except Interrupted as exc:
-        raise Interrupted(f"{exc}; the same `dolfinx-pfem study` command with --reuse continues the study",
-                          exc.signal) from None
+    _check_study_options(args)
+    if args.collect is not None:
+        result = study_runs.collect(args.name, args.collect)
+    else:
+        values = parse_values(args.values)
+        plan(args.name, args.case, args.overrides, values)  # all validation before MPI, DOLFINx or any output
+        if args.plan is not None:
+            planned = study_runs.write_plan(args.name, args.plan, args.case, args.overrides, values)
+            print(f"plan: {planned['commands']} ({planned['runs']} runs; run them, e.g. with "
+                  f"`xargs -P 2 -d '\\n' -n 1 sh -c < {planned['commands']}`, then `dolfinx-pfem study "
+                  f"{args.name} --collect {args.plan}`)")
+            return 0
+        try:
+            if args.jobs is None or args.jobs == 1:
+                result = run_study(args.name, args.case, args.out, args.overrides, values, echo=_env_rank() == 0,
+                                   reuse=args.reuse)
+            else:
+                result = study_runs.run_jobs(args.name, args.case, args.out, args.overrides, values, args.jobs,
+                                             reuse=args.reuse)
+        except Interrupted as exc:
+            raise Interrupted(f"{exc}; the same `dolfinx-pfem study` command with --reuse continues the study",
+                              exc.signal) from None
     if _env_rank() == 0:
         print(f"results: {result['outdir']}/")
         print(f"table: {result['table']}")

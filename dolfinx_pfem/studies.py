@@ -5,7 +5,8 @@ one run per value.
 cases sequentially, in-process through :func:`dolfinx_pfem.scenes.run`, each into its own subdirectory of DIR
 (default ``results/study-<name>``) with its resolved ``case.toml``, then writes the headline table
 ``<name>.csv`` and combined PNG figures (`dolfinx_pfem.study_figures`) into DIR (rank 0 only; the runs
-themselves are collective).
+themselves are collective). ``--jobs N``, ``--plan DIR`` and ``--collect DIR`` run the cases as processes of
+their own instead (`dolfinx_pfem.study_runs`), through the same `study_row`, `write_table` and `finish_study`.
 
 Studies (:data:`STUDIES`):
 
