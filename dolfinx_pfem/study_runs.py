@@ -63,13 +63,13 @@ def run_environment() -> dict:
 def outcome(rundir: Path, returncode: int | None = None) -> tuple[dict | None, str]:
     """(summary or None, status) of the run in `rundir`, from its files and, when known, its exit status:
     "ok" (summary.json, no checkpoint); "stopped: <why>" (summary.json beside a checkpoint: a signal stopped it);
-    "failed: <its error line>" (run.log's last ``error:`` line, or the exit status); "not finished: …" (running,
-    or killed); "not run" (no run.log)."""
-    summary = rundir / "summary.json"
+    "failed: <its error line>" (run.log's last ``error:`` line, or the exit status or signal that ended it); "not
+    finished: …" (running, or killed); "not run" (no run.log)."""
+    written = rundir / "summary.json"
     checkpoint, log = (rundir / CHECKPOINT).is_file(), rundir / LOG
-    if summary.is_file():
+    if written.is_file():
         try:
-            summary = json.loads(summary.read_text(encoding="utf-8"))
+            summary = json.loads(written.read_text(encoding="utf-8"))
         except ValueError:
             return None, "not finished: summary.json is not JSON (being written, or cut off)"
         if not checkpoint:
@@ -79,6 +79,8 @@ def outcome(rundir: Path, returncode: int | None = None) -> tuple[dict | None, s
         if log.is_file() else []
     if errors:
         return None, f"failed: {errors[-1].strip()}"
+    if returncode and returncode < 0:
+        return None, f"failed: killed by {signal.Signals(-returncode).name} (see {log})"
     if returncode:
         return None, f"failed: exit status {returncode} (see {log})"
     if checkpoint:

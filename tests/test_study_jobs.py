@@ -148,6 +148,7 @@ def test_collect_reports_each_unfinished_run_with_its_status(tmp_path, capsys):
         ["failed: inverted element at t = 0.2 s", "not run: no run.log"]
     (plan / LABELS[1] / study_runs.LOG).write_text("progress\r 10%")
     assert study_runs.outcome(plan / LABELS[1])[1].startswith("not finished")
+    assert study_runs.outcome(plan / LABELS[1], -signal.SIGKILL)[1].startswith("failed: killed by SIGKILL")
 
 
 @pytest.mark.serial
