@@ -9,9 +9,10 @@ the new argument spaces, coefficients, constants and subdomain tags to the compi
 space: the element's compiled code is kept, only the dofmap is built on the new mesh.
 
 Invariant: a slot always receives the same UFL form up to its mesh and terminals, its coefficients created in the
-same order (each builder's code is deterministic). At every reuse the form's fingerprint (integral types,
-subdomain ids and metadata; argument, coefficient and constant elements and shapes, in order) must equal the
-compiled one's, else it is an error; `check_signatures=True` also compares the full UFL signatures. Guarded by
+same order (each builder's code is deterministic). At every reuse the form's fingerprint (the mesh's coordinate
+element; integral types, subdomain ids and metadata; argument, coefficient and constant elements and shapes, in
+order) must equal the compiled one's, else it is an error; `check_signatures=True` also compares the full UFL
+signatures, also on an empty JIT cache. Guarded by
 tests/test_compiled_forms.py and the golden runs (tests/test_golden_runs.py), which compare whole runs digit
 for digit with runs made by `dolfinx.fem.form`.
 """
@@ -53,14 +54,18 @@ class _CompiledElement:
 
 
 def fingerprint(form: ufl.Form) -> tuple:
-    """What must not change for compiled code to serve `form`: its integrals' types, subdomains and metadata and the
-    elements and shapes of its arguments, coefficients and constants, in the order the compiled code takes them."""
+    """What must not change for compiled code to serve `form`: its mesh's coordinate element, its integrals' types,
+    subdomains and metadata and the elements and shapes of its arguments, coefficients and constants, in the order
+    the compiled code takes them."""
     integrals = tuple((i.integral_type(), str(i.subdomain_id()), repr(sorted(i.metadata().items())))
                       for i in form.integrals())
+    # The coordinate element's variant is left out: FFCx sets an unset one when it first compiles on a mesh.
+    element = form.ufl_domain().ufl_coordinate_element()
+    coordinates = (element.family(), element.degree(), element.value_shape(), element.cell().cellname())
     arguments = tuple((a.number(), a.part(), a.ufl_element()) for a in form.arguments())
     coefficients = tuple(c.ufl_element() for c in form.coefficients())
     constants = tuple(c.ufl_shape for c in form.constants())
-    return integrals, arguments, coefficients, constants
+    return coordinates, integrals, arguments, coefficients, constants
 
 
 class FormCompiler:

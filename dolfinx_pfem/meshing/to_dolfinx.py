@@ -158,7 +158,10 @@ def to_dolfinx_mesh(comm: MPI.Intracomm, particles: ParticleMesh | None, *,
         pid = None
     pid = comm.bcast(pid, root=0)   # input row -> particle id, needed wherever a node lands
 
-    domain = ufl.Mesh(ufl.VectorElement("Lagrange", "triangle", 1))   # NEW object every call
+    # A new domain object every call, its coordinate element as FFCx completes it when it compiles a form on it
+    # (equispaced P1, the same points): a form compiled on the first mesh then has the signature of the later
+    # meshes' forms (tests/test_compiled_forms.py on an empty JIT cache).
+    domain = ufl.Mesh(ufl.VectorElement("Lagrange", "triangle", 1, variant="equispaced"))
     msh = dmesh.create_mesh(comm, cells, points, domain, ghost_mode=ghost_mode, partitioner=partitioner)
 
     input_rows = np.asarray(msh.geometry.input_global_indices, dtype=np.int64)
