@@ -146,7 +146,8 @@ class MixedStep:
         self._build_power_forms(deviatoric, increment, pressure)
         self.system = LinearSystem(self.W, facet_tags, dirichlet, residual, jacobian, petsc_options, self.forms)
         self.correction = fem.Function(self.W)
-        self.force_scale = self._weight_load_norm(test[0])
+        # The implicit scheme's Newton tolerance scale; Impl-Ex takes one linear solve and needs none.
+        self.force_scale = self._weight_load_norm(test[0]) if scheme == "implicit" else None
         # The nonlocal μ(I) law's fluidity g, solved with the constitutive update (dolfinx_pfem/fluidity.py).
         self.fluidity = None
         if getattr(material, "nonlocal_amplitude", 0.0) > 0.0:
