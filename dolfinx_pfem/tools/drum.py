@@ -99,23 +99,26 @@ class Drum(Tool):
         inside_depth = np.minimum(shell - rho, to_bars.min(axis=1))
         # Outside E: the nearest of the candidate closest points of E (on the shell circle, on a bar circle,
         # or a corner where the two meet).
-        candidates = [np.where((rho > 0.0)[:, None], rel / safe * shell, np.array([0.0, -shell]))]
-        # corners: the shell circle meets a bar circle where the ray from the centre is at ±β from the bar's
+        # (candidate points, whether each lies in E); the shell and bar projections must also lie inside the shell.
+        def projected(P):
+            return P, outside_bars(P) & (np.hypot(P[:, 0], P[:, 1]) <= shell * (1.0 + 1e-12))
+
+        candidates = [projected(np.where((rho > 0.0)[:, None], rel / safe * shell, np.array([0.0, -shell])))]
+        # corners: the shell circle meets a bar circle where the ray from the centre is at ±β from the bar's; a
+        # corner is one point for every node, so whether it lies in E is decided once.
         beta = math.acos(np.clip((shell ** 2 + self.radius ** 2 - bar ** 2) / (2.0 * shell * self.radius), -1.0, 1.0))
         for ck in centres:
             relk = rel - ck
             rk = np.hypot(relk[:, 0], relk[:, 1])
-            candidates.append(ck + np.where((rk > 0.0)[:, None], relk / np.where(rk > 0.0, rk, 1.0)[:, None],
-                                            -ck / np.hypot(*ck)) * bar)
+            candidates.append(projected(ck + np.where((rk > 0.0)[:, None], relk / np.where(rk > 0.0, rk, 1.0)[:, None],
+                                                      -ck / np.hypot(*ck)) * bar))
             phi = math.atan2(ck[1], ck[0])
             for a in (phi - beta, phi + beta):
-                candidates.append(np.broadcast_to(shell * np.array([math.cos(a), math.sin(a)]), rel.shape))
+                corner = shell * np.array([math.cos(a), math.sin(a)])
+                candidates.append((np.broadcast_to(corner, rel.shape), bool(outside_bars(corner[None, :])[0])))
         best = np.full(rho.shape, np.inf)
         closest = np.zeros_like(rel)
-        for k, P in enumerate(candidates):
-            valid = outside_bars(P)
-            if k == 0 or (k - 1) % 3 == 0:       # the shell projection and the bar projections must lie in E
-                valid &= np.hypot(P[:, 0], P[:, 1]) <= shell * (1.0 + 1e-12)
+        for P, valid in candidates:
             dist = np.where(valid, np.hypot(*(P - rel).T), np.inf)
             better = dist < best
             best = np.where(better, dist, best)
