@@ -5,10 +5,16 @@ Run serially with ``python -m pytest tests`` and in parallel with
 """
 
 import gc
+import os
 import pathlib
 
-import pytest
-from mpi4py import MPI
+# One BLAS thread per test process, set before NumPy or PETSc load OpenBLAS: the serial suite runs two processes
+# on two cores, and a run's last digits depend on the BLAS thread count (tests/test_golden_runs.py).
+os.environ["OPENBLAS_NUM_THREADS"] = "1"
+os.environ["OMP_NUM_THREADS"] = "1"
+
+import pytest  # noqa: E402
+from mpi4py import MPI  # noqa: E402
 
 
 def pytest_configure(config):

@@ -9,12 +9,21 @@ the stored runs with
 
 and say in the commit message which numbers moved and why. Serial only: one process is deterministic to the last
 digit, two are not (MUMPS's parallel round-off).
+
+The last digits also depend on the processor and its BLAS kernels (and on the BLAS thread count: tests/conftest.py
+sets one). tests/golden/platform.json records the platform the runs were stored on. On another platform the
+summaries are compared to :data:`OTHER_PLATFORM_RTOL` instead (round-off of this size, not a moved number;
+the tables are not compared), and the stored runs should be regenerated there.
 """
 
+import ctypes
+import json
+import math
 import os
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from dolfinx_pfem import scenes
@@ -23,6 +32,10 @@ from dolfinx_pfem.config import load_case
 pytestmark = pytest.mark.serial
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
+PLATFORM = GOLDEN / "platform.json"
+#: Relative tolerance of a summary's numbers on another platform: measured 3e-12 (silo), 2e-11 (column) and
+#: 3e-6 (mill, its volume drift) between an AVX-512 machine and the one the runs were first stored on.
+OTHER_PLATFORM_RTOL = 1e-4
 QUIET = ["output.fields=false", "output.figures=false"]
 RUNS = {
     "silo": ("silo-quick", ["silo.diameter=1.0", "silo.fill_height=1.0", "silo.outlet_diameter=0.24",
@@ -48,5 +61,47 @@ def test_golden_run_is_unchanged(name, tmp_path, same_results):
         stored.mkdir(parents=True)
         for path in [out / "summary.json", *sorted(out.glob("*.csv"))]:
             shutil.copy(path, stored / path.name)
-    differences = same_results.differences(stored, out)
-    assert not differences, f"{name}: {len(differences)} differences, first: {differences[:5]}"
+        PLATFORM.write_text(json.dumps(platform(), indent=2) + "\n", encoding="utf-8")
+    here, stored_on = platform(), json.loads(PLATFORM.read_text(encoding="utf-8"))
+    if here == stored_on:
+        differences = same_results.differences(stored, out)
+    else:
+        differences = numbers_apart(json.loads((stored / "summary.json").read_text()),
+                                    json.loads((out / "summary.json").read_text()), same_results.WALL_CLOCK_KEYS)
+    assert not differences, (f"{name}: {len(differences)} differences, first: {differences[:5]}"
+                             + ("" if here == stored_on else f" (platform {here}, stored on {stored_on})"))
+
+
+def platform() -> dict:
+    """The processor and the BLAS kernels NumPy runs on: what sets a run's last digits."""
+    model = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                  if line.startswith("model name")), "unknown")
+    core = "unknown"
+    for line in Path("/proc/self/maps").read_text().splitlines():
+        library = line.split()[-1]
+        if "openblas" in library and library.endswith(tuple(f".so{tail}" for tail in ("", ".0", ".3"))):
+            try:
+                blas = ctypes.CDLL(library)
+                blas.openblas_get_corename.restype = ctypes.c_char_p
+                core = blas.openblas_get_corename().decode()
+            except (OSError, AttributeError):
+                continue
+            break
+    return {"cpu": model, "blas_core": core, "numpy": np.__version__}
+
+
+def numbers_apart(stored, now, skipped, path: str = "") -> list[str]:
+    """Summary entries that differ by more than OTHER_PLATFORM_RTOL (numbers) or at all (anything else)."""
+    if isinstance(stored, dict) and isinstance(now, dict):
+        keys = [k for k in {**stored, **now} if k not in skipped]
+        return [line for k in keys for line in
+                (numbers_apart(stored[k], now[k], skipped, f"{path}.{k}") if k in stored and k in now
+                 else [f"{path}.{k}: only in one"])]
+    if isinstance(stored, list) and isinstance(now, list) and len(stored) == len(now):
+        return [line for k, (a, b) in enumerate(zip(stored, now)) for line in numbers_apart(a, b, skipped,
+                                                                                            f"{path}[{k}]")]
+    numbers = (int, float)
+    if isinstance(stored, numbers) and isinstance(now, numbers) and not isinstance(stored, bool):
+        return [] if math.isclose(stored, now, rel_tol=OTHER_PLATFORM_RTOL, abs_tol=1e-12) else \
+            [f"{path}: {stored!r} != {now!r}"]
+    return [] if stored == now else [f"{path}: {stored!r} != {now!r}"]
