@@ -59,6 +59,32 @@ def band_period(t: np.ndarray, values: np.ndarray, period: float, width: float =
     return float(1.0 / frequency[k]), float(spectrum[k] / spectrum[usable].max())
 
 
+def batch_standard_error(t: np.ndarray, values: np.ndarray, batch: float) -> tuple[float, int]:
+    """The standard error of the time mean of `values` over [t0, t_end] by batch means: the window cut into
+    whole batches of `batch` seconds (the last partial one dropped), SE = std(batch means)/√n with n − 1
+    degrees of freedom; (nan, n) for fewer than two batches. Batches as long as the signal's period are nearly
+    independent, which is what makes √n right."""
+    if t.size < 2 or not np.isfinite(batch) or batch <= 0:
+        return float("nan"), 0
+    count = int(np.floor((t[-1] - t[0]) / batch + 1e-9))
+    if count < 2:
+        return float("nan"), count
+    means = []
+    for k in range(count):
+        inside = (t >= t[0] + k * batch - 1e-12) & (t <= t[0] + (k + 1) * batch + 1e-12)
+        means.append(_time_mean(t[inside], values[inside]))
+    return float(np.std(means, ddof=1) / np.sqrt(count)), count
+
+
+def power_standard_error(t: np.ndarray, power: np.ndarray, period: float, lifter_period: float) -> dict:
+    """The mean power's standard error (W) over the measured window: batches of one revolution when two or
+    more were measured, else of one lifter passage (the torque's forcing period)."""
+    revolutions = (t[-1] - t[0]) / period if t.size > 1 else 0.0
+    batch = period if revolutions >= 2.0 - 1e-9 else lifter_period
+    error, count = batch_standard_error(t, power, batch)
+    return {"mean_power_standard_error_w": error, "power_batches": count, "power_batch_s": batch}
+
+
 def steady_revolution(history: list[dict], plan: dict, lifters: int, mass: float, gravity: float,
                       rest_centroid_distance: float) -> dict:
     """Means over the measured revolution (rows from `plan["measured_from_s"]` on) and the checks on them."""
@@ -77,11 +103,14 @@ def steady_revolution(history: list[dict], plan: dict, lifters: int, mass: float
     lifter_period = plan["period_s"] / lifters if lifters else float("nan")
     band, band_share = band_period(t, column["torque_tractions_nm"], lifter_period)
     duration = float(t[-1] - t[0]) if t.size else 0.0
+    scatter = power_standard_error(t, column["torque_tractions_nm"] * column["drum_speed_rad_s"], plan["period_s"],
+                                   lifter_period)
     return {
         "measured_from_s": plan["measured_from_s"],
         "measured_revolutions": duration / plan["period_s"],
         "mean_torque_nm": tractions,
         "mean_power_w": power,
+        **scatter,
         **means,
         "energy_vs_tractions_rel": (means["torque_energy_nm"] - tractions) / abs(tractions),
         "lever_arm_vs_tractions_rel": (means["torque_lever_arm_nm"] - tractions) / abs(tractions),
@@ -103,7 +132,8 @@ def steady_revolution(history: list[dict], plan: dict, lifters: int, mass: float
 
 # --------------------------------------------------------------------------------------------------- studies
 #: The headline numbers of one mill run in a study's table (mill-speed), from its summary.
-STUDY_COLUMNS = ("mean_power_w", "mean_torque_nm", *TORQUES, "energy_vs_tractions_rel", "lever_arm_vs_tractions_rel",
+STUDY_COLUMNS = ("mean_power_w", "mean_power_standard_error_w", "mean_torque_nm", *TORQUES, "energy_vs_tractions_rel",
+                 "lever_arm_vs_tractions_rel",
                  "repose_angle_deg", "power_repose_w", "torque_period_over_lifter_period",
                  "lifter_band_period_over_lifter_period", "lifter_band_amplitude_share", "volume_change_rel",
                  "volume_drift_rel", "max_penetration_m", "rods", "rods_mass_kg", "rods_wall_penetration_rel",
