@@ -59,6 +59,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", type=Path, default=None,
                    help="output directory (default: results/<case name>)")
     _add_set(p)
+    p.add_argument("--error-bar", action="store_true",
+                   help="also run the case on two coarser meshes (DIR/error-bar/) and give each headline number its "
+                        "grid-convergence index: summary.json's error_bar, DIR/error_bar.csv and .png")
+    p.add_argument("--refinement-ratio", metavar="R", type=float, default=None,
+                   help="with --error-bar: mesh size ratio between the three meshes (default √2)")
 
     _add_run_directory(sub, "resume", "continue an interrupted run from its checkpoint",
                        "Continue the run in DIR from DIR/checkpoint.pkl (written at a remesh every [output] "
@@ -156,10 +161,24 @@ def cmd_check(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from dolfinx_pfem import api
 
+    if args.refinement_ratio is not None and not args.error_bar:
+        raise ConfigError(f"--refinement-ratio {args.refinement_ratio!r} without --error-bar: it sets the meshes "
+                          "of the error bar")
     case = api.load_case(args.case, args.overrides)  # all validation before anything is created
-    summary = api.run(case, args.out)
+    if args.error_bar:
+        from dolfinx_pfem import error_bar
+
+        ratio = error_bar.REFINEMENT_RATIO if args.refinement_ratio is None else args.refinement_ratio
+        error_bar.coarse_settings(case, ratio)        # a bad ratio: exit 2 before MPI or DOLFINx
+        summary = error_bar.run_with_error_bar(args.case, args.overrides, args.out, ratio)
+    else:
+        summary = api.run(case, args.out)
     if _env_rank() == 0:
         print(f"results: {api.run_directory(case, args.out)}/")
+        for name, bar in (summary.get("error_bar") or {}).get("headlines", {}).items():
+            if bar.get("error_bar") is not None:
+                print(f"  {name} = {bar['value']:.4g} ± {bar['error_bar']:.2g} {bar['unit']} "
+                      f"({bar['convergence']}, order {bar['order_used']:.2f}, F_s {bar['safety_factor']:g})")
         if isinstance(summary, dict) and summary.get("figures"):
             print(f"figures: {summary['figures']}")
     return 0
