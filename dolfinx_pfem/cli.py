@@ -79,14 +79,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     from dolfinx_pfem.studies import STUDIES  # standard library only: no MPI or DOLFINx
 
-    listing = "\n".join(f"  {s.name:<19} {s.description} (base case: {s.base})" for s in STUDIES.values())
+    listing = "\n".join(f"  {s.name:<19} {s.description} (base case: {s.base})" for s in STUDIES.values()) + \
+        f"\n  {'stability':<19} four schemes x three problems x fixed time steps x three meshes: where each " \
+        "scheme fails (--values: the time steps, s)"
     p = sub.add_parser("study", help="run a parameter study of the silo or the mill (a list of runs, one table, "
                                      "figures)",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Run one of the parameter studies: one run per value of the varied key, each "
                                    "in DIR/<run>/, then DIR/<NAME>.csv (headline numbers) and DIR/<NAME>_*.png.",
                        epilog=f"studies:\n{listing}")
-    p.add_argument("name", metavar="NAME", help=f"the study: {', '.join(STUDIES)}")
+    p.add_argument("name", metavar="NAME", help=f"the study: {', '.join(STUDIES)}, stability")
     p.add_argument("--case", metavar="CASE", default=None,
                    help="base case (built-in name or .toml path; default: the study's base case, listed below)")
     p.add_argument("--out", metavar="DIR", type=Path, default=None,
@@ -106,6 +108,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--collect", metavar="DIR", type=Path, default=None,
                    help="run nothing: write the table, record and figures of the runs planned in DIR by --plan "
                         "(exit 1 naming the runs that failed or have not finished)")
+    p.add_argument("--problems", metavar="P1,P2", default=None,
+                   help="stability only: the problems to map (default: column,silo,mill)")
+    p.add_argument("--schemes", metavar="S1,S2", default=None,
+                   help="stability only: the schemes to map (default: implex,implicit,newmark-0,newmark-0.3)")
     _add_set(p)
 
     _add_run_directory(sub, "report", "recompute a finished silo run's discharge results and figures from its files",
@@ -215,10 +221,36 @@ def _check_study_options(args: argparse.Namespace) -> None:
                           f"({str(args.collect / 'plan.json')!r})")
 
 
+def cmd_stability(args: argparse.Namespace) -> int:
+    """`study stability`: the map of `dolfinx_pfem.stability`, its runs as processes of their own."""
+    from dolfinx_pfem import stability
+    from dolfinx_pfem.studies import parse_values
+
+    for option, value in (("--case", args.case), ("--plan", args.plan), ("--collect", args.collect),
+                          ("--reuse", args.reuse or None)):
+        if value is not None:
+            raise ConfigError(f"{option} with study stability: its problems are built in and it runs its own "
+                              "processes (choose with --problems, --schemes, --values)")
+    pick = (lambda text, default: tuple(t.strip() for t in text.split(",") if t.strip()) if text else default)
+    result = stability.run_map(args.out, pick(args.problems, tuple(stability.PROBLEMS)),
+                               pick(args.schemes, tuple(stability.SCHEMES)),
+                               parse_values(args.values) or stability.TIME_STEPS, jobs=args.jobs or 1,
+                               extra=args.overrides, echo=True)
+    print(f"results: {result['outdir']}/")
+    print(f"table: {result['table']}")
+    print(f"figures: {result['figures']}")
+    return 0
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     from dolfinx_pfem import study_runs
     from dolfinx_pfem.studies import parse_values, plan, run_study
 
+    if args.name == "stability":
+        return cmd_stability(args)
+    if args.problems is not None or args.schemes is not None:
+        raise ConfigError(f"--{'problems' if args.problems is not None else 'schemes'} with study {args.name}: "
+                          "it belongs to study stability")
     _check_study_options(args)
     if args.collect is not None:
         result = study_runs.collect(args.name, args.collect)
