@@ -77,18 +77,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--print", dest="print_toml", action="store_true",
                    help="print the resolved case (every default filled in)")
 
-    from dolfinx_pfem.studies import STUDIES  # standard library only: no MPI or DOLFINx
+    from dolfinx_pfem.accuracy import ACCURACY_STUDIES  # standard library only: no MPI or DOLFINx
+    from dolfinx_pfem.studies import STUDIES
 
     listing = "\n".join(f"  {s.name:<19} {s.description} (base case: {s.base})" for s in STUDIES.values()) + \
         f"\n  {'stability':<19} four schemes x three problems x fixed time steps x three meshes: where each " \
-        "scheme fails (--values: the time steps, s)"
+        "scheme fails (--values: the time steps, s)\n" + \
+        "\n".join(f"  {a.name:<19} {a.description} (base case: {a.base})" for a in ACCURACY_STUDIES.values())
     p = sub.add_parser("study", help="run a parameter study of the silo or the mill (a list of runs, one table, "
                                      "figures)",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
                        description="Run one of the parameter studies: one run per value of the varied key, each "
                                    "in DIR/<run>/, then DIR/<NAME>.csv (headline numbers) and DIR/<NAME>_*.png.",
                        epilog=f"studies:\n{listing}")
-    p.add_argument("name", metavar="NAME", help=f"the study: {', '.join(STUDIES)}, stability")
+    p.add_argument("name", metavar="NAME", help=f"the study: {', '.join([*STUDIES, 'stability', *ACCURACY_STUDIES])}")
     p.add_argument("--case", metavar="CASE", default=None,
                    help="base case (built-in name or .toml path; default: the study's base case, listed below)")
     p.add_argument("--out", metavar="DIR", type=Path, default=None,
@@ -221,16 +223,21 @@ def _check_study_options(args: argparse.Namespace) -> None:
                           f"({str(args.collect / 'plan.json')!r})")
 
 
+def _refuse_options(args: argparse.Namespace, options: tuple, why: str) -> None:
+    """ConfigError naming the first of `options` given to a study that does not take it."""
+    for option in options:
+        value = getattr(args, option.removeprefix("--"))
+        if value not in (None, False):
+            raise ConfigError(f"{option} with study {args.name}: {why}")
+
+
 def cmd_stability(args: argparse.Namespace) -> int:
     """`study stability`: the map of `dolfinx_pfem.stability`, its runs as processes of their own."""
     from dolfinx_pfem import stability
     from dolfinx_pfem.studies import parse_values
 
-    for option, value in (("--case", args.case), ("--plan", args.plan), ("--collect", args.collect),
-                          ("--reuse", args.reuse or None)):
-        if value is not None:
-            raise ConfigError(f"{option} with study stability: its problems are built in and it runs its own "
-                              "processes (choose with --problems, --schemes, --values)")
+    _refuse_options(args, ("--case", "--plan", "--collect", "--reuse"), "its problems are built in and it runs its "
+                    "own processes (choose with --problems, --schemes, --values)")
     pick = (lambda text, default: tuple(t.strip() for t in text.split(",") if t.strip()) if text else default)
     result = stability.run_map(args.out, pick(args.problems, tuple(stability.PROBLEMS)),
                                pick(args.schemes, tuple(stability.SCHEMES)),
@@ -242,12 +249,30 @@ def cmd_stability(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_accuracy(args: argparse.Namespace) -> int:
+    """`study accuracy-*`: error against cost over the scene's knobs (`dolfinx_pfem.accuracy`)."""
+    from dolfinx_pfem import accuracy
+
+    _refuse_options(args, ("--values", "--plan", "--collect", "--reuse", "--problems", "--schemes"),
+                    "its runs are the knobs of its scene (choose the base with --case and --set)")
+    result = accuracy.run_accuracy(args.name, args.case, args.out, args.overrides, jobs=args.jobs or 1)
+    print(f"results: {result['outdir']}/")
+    print(f"table: {result['table']}")
+    print(f"figures: {result['figures']}")
+    if result["failed"]:
+        raise SimulationError(f"study {args.name}: runs failed: {', '.join(result['failed'])} (see {result['table']})")
+    return 0
+
+
 def cmd_study(args: argparse.Namespace) -> int:
     from dolfinx_pfem import study_runs
+    from dolfinx_pfem.accuracy import ACCURACY_STUDIES
     from dolfinx_pfem.studies import parse_values, plan, run_study
 
     if args.name == "stability":
         return cmd_stability(args)
+    if args.name in ACCURACY_STUDIES:
+        return cmd_accuracy(args)
     if args.problems is not None or args.schemes is not None:
         raise ConfigError(f"--{'problems' if args.problems is not None else 'schemes'} with study {args.name}: "
                           "it belongs to study stability")

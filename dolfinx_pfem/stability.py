@@ -24,15 +24,12 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
-import signal
-import subprocess
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
 from dolfinx_pfem.errors import ConfigError
+from dolfinx_pfem.run_processes import Ended, Job, execute, read_run
 
 #: Fixed time steps, s: 3e-4 × 10^(k/2), k = 0 … 6.
 TIME_STEPS = tuple(3e-4 * 10.0 ** (k / 2) for k in range(7))
@@ -142,57 +139,6 @@ def validate_all(runs: list[Run], extra: Sequence[str] = ()) -> None:
             raise ConfigError(f"study stability, run {run.label}: {exc}") from None
 
 
-# --------------------------------------------------------------------------------------------------- running
-@dataclass
-class Ended:
-    """How a run's process ended: exit status (None: killed at the time limit), CPU seconds, peak memory (MB)."""
-
-    returncode: int | None
-    wall_s: float
-    cpu_s: float
-    peak_memory_mb: float
-
-
-def _start(run: Run, rundir: Path, extra: Sequence[str]):
-    import sys
-
-    from dolfinx_pfem.study_runs import run_environment
-
-    rundir.mkdir(parents=True, exist_ok=True)
-    command = [sys.executable, "-m", "dolfinx_pfem", "run", PROBLEMS[run.problem].base, "--out", str(rundir)]
-    for item in case_overrides(run, extra):
-        command += ["--set", item]
-    with (rundir / "run.log").open("w", encoding="utf-8") as log:
-        return subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=run_environment(),
-                                start_new_session=True)
-
-
-def execute(runs: list[Run], outdir: Path, jobs: int, extra: Sequence[str] = (), echo: bool = True,
-            time_limit: float = TIME_LIMIT_S) -> dict[str, Ended]:
-    """Run `runs` `jobs` at a time, each into outdir/<label>; a run past `time_limit` seconds is killed."""
-    waiting, running, ended = list(runs), {}, {}
-    while waiting or running:
-        while waiting and len(running) < jobs:
-            run = waiting.pop(0)
-            running[run.label] = (_start(run, outdir / run.label, extra), time.perf_counter())
-        time.sleep(0.1)
-        for label, (process, started) in list(running.items()):
-            pid, status, usage = os.wait4(process.pid, os.WNOHANG)
-            killed = pid == 0 and time.perf_counter() - started > time_limit
-            if killed:
-                os.killpg(process.pid, signal.SIGKILL)
-                pid, status, usage = os.wait4(process.pid, 0)
-            if pid == 0:
-                continue
-            process.returncode = os.waitstatus_to_exitcode(status)
-            del running[label]
-            ended[label] = Ended(None if killed else process.returncode, time.perf_counter() - started,
-                                 usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0)
-            if echo:
-                print(f"  {label}: exit {ended[label].returncode}, {ended[label].wall_s:.1f} s", flush=True)
-    return ended
-
-
 # ------------------------------------------------------------------------------------------------ classifying
 #: Words of a run's diagnosis and the failure they name, first match wins.
 FAILURE_WORDS = (("NaN", "NaN"), ("invert", "inverted element"), ("Newton", "Newton iteration failed"),
@@ -205,16 +151,6 @@ def failure_reason(message: str) -> str:
         if word.lower() in message.lower():
             return reason
     return f"other: {message.strip()[:120]}"
-
-
-def _read(rundir: Path) -> tuple[dict | None, str]:
-    summary = None
-    if (rundir / "summary.json").is_file():
-        summary = json.loads((rundir / "summary.json").read_text(encoding="utf-8"))
-    log = (rundir / "run.log").read_text(encoding="utf-8", errors="replace") if (rundir / "run.log").is_file() \
-        else ""
-    errors = [line[len("error: "):] for line in log.replace("\r", "\n").splitlines() if line.startswith("error: ")]
-    return summary, errors[-1] if errors else ""
 
 
 def _penetration_share(problem: Problem, run: Run, summary: dict) -> float:
@@ -259,7 +195,7 @@ def reference_run(run: Run, time_steps: Sequence[float]) -> Run:
 def table(runs: list[Run], ended: dict[str, Ended], outdir: Path) -> list[dict]:
     """Every run's row (`classify`), in the order of `runs`."""
     time_steps = sorted({run.dt for run in runs})
-    read = {run.label: _read(outdir / run.label) for run in runs}
+    read = {run.label: read_run(outdir / run.label) for run in runs}
     rows = []
     for run in runs:
         reference = reference_run(run, time_steps)
@@ -314,7 +250,8 @@ def run_map(outdir: Path | None = None, problems: Sequence[str] = tuple(PROBLEMS
     outdir.mkdir(parents=True, exist_ok=True)
     if echo:
         print(f"study stability: {len(runs)} runs, {jobs} at once, into {outdir}/", flush=True)
-    ended = execute(runs, outdir, jobs, extra, echo, time_limit)
+    ended = execute([Job(run.label, PROBLEMS[run.problem].base, tuple(case_overrides(run, extra))) for run in runs],
+                    outdir, jobs, echo, time_limit)
     rows = table(runs, ended, outdir)
     figures = write_outputs(outdir, rows)
     return {"outdir": outdir, "table": outdir / "stability.csv", "figures": figures, "rows": rows}

@@ -18,6 +18,7 @@ import pytest
 
 from dolfinx_pfem import stability
 from dolfinx_pfem.errors import ConfigError
+from dolfinx_pfem.run_processes import Ended
 
 pytestmark = pytest.mark.serial
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,7 +58,7 @@ def test_failure_reasons(message, reason):
 
 
 def _ended(code=0):
-    return stability.Ended(code, 1.0, 1.0, 100.0)
+    return Ended(code, 1.0, 1.0, 100.0)
 
 
 def test_classification_of_completed_runs():
@@ -72,7 +73,7 @@ def test_classification_of_completed_runs():
     assert stability.classify(run, _ended(), fast, "", reference)["reason"] == "energy growth"
     deep = {**within, "max_penetration_m": 0.6 * stability.PROBLEMS["silo"].meshes[1][1]}
     assert stability.classify(run, _ended(), deep, "", reference)["reason"] == "contact blow-up"
-    hung = stability.classify(run, stability.Ended(None, 900.0, 900.0, 100.0), None, "", reference)
+    hung = stability.classify(run, Ended(None, 900.0, 900.0, 100.0), None, "", reference)
     assert hung["class"] == "failed" and hung["reason"].startswith("time limit")
 
 
