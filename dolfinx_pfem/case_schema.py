@@ -267,6 +267,8 @@ class Case:
                        doc="kinematic model (default: axisymmetric for silo, plane_strain otherwise)")
     gravity: float = param(9.81, unit="m/s²", gt=0, doc="gravitational acceleration")
     description: str = param("", doc="one-line description shown by `dolfinx-pfem cases`")
+    accuracy: str = param("", doc="the case's measured error and cost, shown by `dolfinx-pfem cases` "
+                                  "(docs/accuracy.md)")
     material: MaterialConfig = field(default_factory=MaterialConfig)
     time: TimeConfig = field(default_factory=TimeConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)

@@ -139,12 +139,15 @@ def cmd_cases(args: argparse.Namespace) -> int:
         return 0
     width = max(len(n) for n in cases)
     for name in cases:
+        accuracy = ""
         try:
             case = load_case(name)
-            scene, desc = case.scene, case.description
+            scene, desc, accuracy = case.scene, case.description, case.accuracy
         except ConfigError as exc:
             scene, desc = "?", f"(invalid: {exc})"
         print(f"{name:<{width}}  {scene:<6}  {desc}".rstrip())
+        if accuracy:
+            print(f"{'':<{width}}  {'':<6}  measured: {accuracy}")
     return 0
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -145,6 +146,10 @@ FAILURE_WORDS = (("NaN", "NaN"), ("invert", "inverted element"), ("Newton", "New
                  ("linear solver", "linear solver failed"), ("penetrat", "contact blow-up"))
 
 
+#: The time of the failed step in a diagnosis ("step at t = 0.25 s failed ...").
+STEP_TIME = re.compile(r"step at t = ([0-9.eE+-]+) s")
+
+
 def failure_reason(message: str) -> str:
     """The failure class of a run's diagnosis (its summary's ``stopped_because`` or its console's error line)."""
     for word, reason in FAILURE_WORDS:
@@ -172,8 +177,9 @@ def classify(run: Run, ended: Ended, summary: dict | None, error: str, reference
         return {**row, "class": "failed", "reason": "time limit (a hang, or far too slow)"}
     if ended.returncode != 0 or summary is None:
         message = (summary or {}).get("stopped_because") or error or f"exit status {ended.returncode}"
-        return {**row, "class": "failed", "reason": failure_reason(message),
-                "time_reached_s": (summary or {}).get("time_s")}
+        reached = STEP_TIME.search(message)
+        return {**row, "class": "failed", "reason": failure_reason(message), "message": message,
+                "time_reached_s": float(reached.group(1)) if reached else (summary or {}).get("time_s")}
     row["value"] = summary.get(problem.headline)
     if is_reference:
         return {**row, "class": "reference", "deviation": 0.0}
@@ -209,7 +215,7 @@ def table(runs: list[Run], ended: dict[str, Ended], outdir: Path) -> list[dict]:
 
 
 COLUMNS = ("run", "problem", "scheme", "mesh_size_m", "fine_size_m", "dt_s", "class", "reason", "headline", "value",
-           "deviation", "time_reached_s", "wall_s", "cpu_s", "peak_memory_mb")
+           "deviation", "time_reached_s", "wall_s", "cpu_s", "peak_memory_mb", "message")
 
 
 def write_outputs(outdir: Path, rows: list[dict], draw_figures: bool = True) -> list[str]:

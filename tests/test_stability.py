@@ -1,10 +1,10 @@
 """`dolfinx-pfem study stability`: the grid and its checks, the classification of a run, and points on both sides
 of a stability boundary on a small mesh, serially and under ``mpirun -n 2``.
 
-The boundary (measured with ``dolfinx-pfem study stability --problems column``; docs/stability.md): the column
-collapse on its 20 mm mesh at a fixed Δt of 1 ms holds with Impl-Ex and backward Euler and fails with the
-undamped trapezoidal Newmark (α_B = 0), whose release ringing inverts an element within 0.1 s. A run that must
-fail there fails cleanly: exit status 1, one diagnosis line, its summary kept, no traceback, no hang.
+The boundaries (measured with ``dolfinx-pfem study stability``; docs/accuracy.md): the column, the silo and the
+mill on their coarsest meshes hold with Impl-Ex and backward Euler at a fixed Δt where the undamped trapezoidal
+Newmark (α_B = 0) fails, its release ringing inverting an element. A run that must fail there fails cleanly:
+exit status 1, one diagnosis line, what it wrote kept, no traceback, no hang (a time limit).
 """
 
 import json
@@ -90,16 +90,26 @@ def _run(run: stability.Run, out: Path, ranks: int = 1):
     return subprocess.run(command, capture_output=True, text=True, timeout=300, env=env)
 
 
+#: (problem, fixed Δt s, the scheme that holds, the scheme that fails there, the failure, the table it keeps), on
+#: each problem's coarsest mesh; measured on all three meshes of the map.
+BOUNDARIES = [
+    ("column", 1e-3, "implex", "newmark-0", "inverted element", "summary.json"),
+    ("silo", 3e-3, "implex", "newmark-0", "inverted element", "timeseries.csv"),
+    ("mill", 9.5e-4, "implex", "newmark-0", "inverted element", "timeseries.csv"),
+]
+
+
 @pytest.mark.parametrize("ranks", [1, 2])
-def test_undamped_newmark_fails_cleanly_where_implex_holds(tmp_path, ranks):
-    holds = _run(stability.Run("column", "implex", 0, 1e-3), tmp_path / "implex", ranks)
+@pytest.mark.parametrize("problem, dt, holding, failing, reason, kept", BOUNDARIES)
+def test_undamped_newmark_fails_cleanly_where_implex_holds(tmp_path, ranks, problem, dt, holding, failing, reason,
+                                                           kept):
+    holds = _run(stability.Run(problem, holding, 0, dt), tmp_path / "holds", ranks)
     assert holds.returncode == 0, holds.stderr[-2000:]
-    summary = json.loads((tmp_path / "implex" / "summary.json").read_text())
-    assert summary["time_s"] == pytest.approx(0.3)
-    fails = _run(stability.Run("column", "newmark-0", 0, 1e-3), tmp_path / "newmark", ranks)
+    summary = json.loads((tmp_path / "holds" / "summary.json").read_text())
+    assert not str(summary.get("stopped_because", "")).startswith("failed")
+    fails = _run(stability.Run(problem, failing, 0, dt), tmp_path / "fails", ranks)
     assert fails.returncode == 1, fails.stderr[-2000:]
     assert "Traceback" not in fails.stderr
     errors = {line for line in fails.stderr.splitlines() if line.startswith("error: ")}   # each rank says it
-    assert len(errors) == 1 and stability.failure_reason(errors.pop()) == "inverted element"
-    kept = json.loads((tmp_path / "newmark" / "summary.json").read_text())
-    assert kept["stopped_because"].startswith("failed: ") and kept["time_s"] < 0.2
+    assert len(errors) == 1 and stability.failure_reason(errors.pop()) == reason
+    assert (tmp_path / "fails" / kept).is_file()          # what the run wrote before it failed is kept
