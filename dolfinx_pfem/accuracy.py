@@ -33,7 +33,7 @@ QUIET = ("output.fields=false", "output.figures=false")
 MESH_FACTORS = (2.0, math.sqrt(2.0), 1.0, 1.0 / math.sqrt(2.0))
 MAX_DT_FACTORS = (2.0, 0.5, 0.25)
 REMESH_EVERY = (2, 10)
-TIME_LIMIT_S = 3600.0
+TIME_LIMIT_S = 900.0
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -113,3 +114,16 @@ def test_undamped_newmark_fails_cleanly_where_implex_holds(tmp_path, ranks, prob
     errors = {line for line in fails.stderr.splitlines() if line.startswith("error: ")}   # each rank says it
     assert len(errors) == 1 and stability.failure_reason(errors.pop()) == reason
     assert (tmp_path / "fails" / kept).is_file()          # what the run wrote before it failed is kept
+
+
+def test_a_run_past_its_time_limit_is_killed_and_reported(tmp_path):
+    """The built-in column takes about 15 s: with a 3 s limit it is killed, with its process group, and its
+    exit status is None (the map's "time limit")."""
+    from dolfinx_pfem.run_processes import Job, execute
+
+    started = time.perf_counter()
+    ended = execute([Job("slow", "column", ("output.fields=false", "output.figures=false"))], tmp_path, 1,
+                    echo=False, time_limit=3.0)
+    assert ended["slow"].returncode is None
+    assert 3.0 <= ended["slow"].wall_s < 8.0 and time.perf_counter() - started < 10.0
+    assert not (tmp_path / "slow" / "summary.json").exists()
