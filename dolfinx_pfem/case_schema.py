@@ -295,7 +295,7 @@ SECTIONS: dict[str, type] = {
     "output": OutputConfig,
 }
 SCENE_SECTIONS: dict[str, type] = {"silo": SiloConfig, "column": ColumnConfig, "mill": MillConfig}
-CASE_KEYS = ("name", "scene", "model", "gravity", "description")
+CASE_KEYS = ("name", "scene", "model", "gravity", "description", "accuracy")
 ALL_SECTIONS = ("case", *SECTIONS, *SCENE_SECTIONS)
 DEFAULT_MODEL = {"silo": "axisymmetric", "column": "plane_strain", "mill": "plane_strain"}
 #: Keys of the common sections a scene does not read, and what sets that quantity instead: given, they are an error

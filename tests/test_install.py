@@ -52,7 +52,7 @@ def test_installed_command_finds_its_cases_anywhere(installed, tmp_path):
     assert (check.returncode, check.stdout) == (0, "silo-quick: ok (silo, axisymmetric)\n"), check.stderr
     cases = subprocess.run([installed / "dolfinx-pfem", "cases"], cwd=tmp_path, env=_environment(),
                            capture_output=True, text=True, check=True)
-    listed = [line.split()[0] for line in cases.stdout.splitlines()]
+    listed = [line.split()[0] for line in cases.stdout.splitlines() if not line.startswith(" ")]   # not "measured:"
     assert listed == sorted(path.stem for path in (ROOT / "dolfinx_pfem" / "cases").glob("*.toml"))
     assert "invalid" not in cases.stdout
 

@@ -86,8 +86,10 @@ def _run(run: stability.Run, out: Path, ranks: int = 1):
         if shutil.which("mpirun") is None:
             pytest.skip("no mpirun")
         command = ["mpirun", "-n", str(ranks), *command]
-    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-           "OPENBLAS_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
+    # The test process is an MPI singleton: its own OMPI_/PMIX_ variables would make a child mpirun join its job.
+    env = {key: value for key, value in os.environ.items() if not key.startswith(("OMPI_", "PMIX_", "ORTE_"))}
+    env.update(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", OPENBLAS_NUM_THREADS="1",
+               PYTHONPATH=str(ROOT))
     return subprocess.run(command, capture_output=True, text=True, timeout=300, env=env)
 
 
