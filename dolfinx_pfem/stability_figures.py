@@ -34,7 +34,7 @@ def draw_map(path: Path, problem: str, rows: list[dict]) -> str:
     from dolfinx_pfem.plots import plt, save
 
     schemes = list(dict.fromkeys(row["scheme"] for row in rows))
-    fig, axes = plt.subplots(1, len(schemes), figsize=(3.3 * len(schemes), 3.4), sharey=True, squeeze=False)
+    fig, axes = plt.subplots(1, len(schemes), figsize=(3.3 * len(schemes), 4.0), sharey=True, squeeze=False)
     shown = {}
     for ax, scheme in zip(axes[0], schemes):
         for row in (r for r in rows if r["scheme"] == scheme):
@@ -46,8 +46,8 @@ def draw_map(path: Path, problem: str, rows: list[dict]) -> str:
         ax.set_xlabel("fixed Δt, s")
         ax.grid(True, which="major", lw=0.3)
     axes[0][0].set_ylabel("cell size (fine_size), mm")
-    fig.legend(list(shown.values()), list(shown), loc="lower center", ncol=min(4, len(shown)), fontsize=7,
-               frameon=False)
+    fig.legend(list(shown.values()), list(shown), loc="lower center", bbox_to_anchor=(0.5, 0.0),
+               ncol=min(5, len(shown)), fontsize=7, frameon=False)
     fig.suptitle(f"stability map: {problem}", fontsize=10)
-    fig.tight_layout(rect=(0, 0.12, 1, 0.95))
+    fig.tight_layout(rect=(0, 0.16, 1, 0.95))
     return save(fig, path)
