@@ -27,7 +27,7 @@ from typing import Sequence
 from dolfinx_pfem.error_bar import FORMAL_ORDER, HEADLINES
 from dolfinx_pfem.errors import ConfigError
 from dolfinx_pfem.grid_convergence import grid_convergence
-from dolfinx_pfem.run_processes import Job, execute, read_run
+from dolfinx_pfem.run_processes import Job, execute, read_run, sweep_directory
 
 QUIET = ("output.fields=false", "output.figures=false")
 MESH_FACTORS = (2.0, math.sqrt(2.0), 1.0, 1.0 / math.sqrt(2.0))
@@ -152,16 +152,9 @@ def run_accuracy(name: str, base: str | None = None, outdir: Path | None = None,
     from dolfinx_pfem.config import builtin_cases
 
     study = ACCURACY_STUDIES[name]
-    if jobs < 1:
-        raise ConfigError(f"--jobs {jobs}: give the number of runs at once, 1 or more")
     planned = variants(study, base, extra)
-    outdir = Path(outdir) if outdir is not None else Path("results") / f"study-{name}"
-    taken = [v.label for v in planned if (outdir / v.label).exists()]
-    if taken:
-        raise ConfigError(f"--out {str(outdir)!r}: holds the run {taken[0]} already (use a new directory)")
-    outdir.mkdir(parents=True, exist_ok=True)
-    if echo:
-        print(f"study {name}: {len(planned)} runs, {jobs} at once, into {outdir}/", flush=True)
+    outdir = sweep_directory(Path(outdir) if outdir is not None else Path("results") / f"study-{name}",
+                             [v.label for v in planned], f"study {name}", jobs, echo)
     ended = execute([Job(v.label, v.base, v.overrides) for v in planned], outdir, jobs, echo, TIME_LIMIT_S)
     summaries = {v.label: read_run(outdir / v.label) for v in planned}
     refs = references(study, planned, {label: summary for label, (summary, _) in summaries.items()})

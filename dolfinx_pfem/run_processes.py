@@ -40,6 +40,21 @@ class Ended:
     peak_memory_mb: float
 
 
+def sweep_directory(outdir: Path, labels: Sequence[str], title: str, parallel: int, echo: bool) -> Path:
+    """The sweep's directory, created; ConfigError when `parallel` < 1 or it holds one of the runs already."""
+    from dolfinx_pfem.errors import ConfigError
+
+    if parallel < 1:
+        raise ConfigError(f"--jobs {parallel}: give the number of runs at once, 1 or more")
+    taken = [label for label in labels if (outdir / label).exists()]
+    if taken:
+        raise ConfigError(f"--out {str(outdir)!r}: holds the run {taken[0]} already (use a new directory)")
+    outdir.mkdir(parents=True, exist_ok=True)
+    if echo:
+        print(f"{title}: {len(labels)} runs, {parallel} at once, into {outdir}/", flush=True)
+    return outdir
+
+
 def _start(job: Job, rundir: Path):
     from dolfinx_pfem.study_runs import run_environment
 
@@ -85,9 +100,11 @@ def execute(jobs: Sequence[Job], outdir: Path, parallel: int, echo: bool = True,
 
 def read_run(rundir: Path) -> tuple[dict | None, str]:
     """(summary.json or None, the console's last ``error:`` line or "") of a run's directory."""
+    from dolfinx_pfem.study_runs import ERROR_LINE
+
     summary = None
     if (rundir / "summary.json").is_file():
         summary = json.loads((rundir / "summary.json").read_text(encoding="utf-8"))
     log = (rundir / LOG).read_text(encoding="utf-8", errors="replace") if (rundir / LOG).is_file() else ""
-    errors = [line[len("error: "):] for line in log.replace("\r", "\n").splitlines() if line.startswith("error: ")]
-    return summary, errors[-1] if errors else ""
+    errors = ERROR_LINE.findall(log.replace("\r", "\n"))
+    return summary, errors[-1].strip() if errors else ""

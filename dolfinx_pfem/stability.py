@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Sequence
 
 from dolfinx_pfem.errors import ConfigError
-from dolfinx_pfem.run_processes import Ended, Job, execute, read_run
+from dolfinx_pfem.run_processes import Ended, Job, execute, read_run, sweep_directory
 
 #: Fixed time steps, s: 3e-4 × 10^(k/2), k = 0 … 6.
 TIME_STEPS = tuple(3e-4 * 10.0 ** (k / 2) for k in range(7))
@@ -241,21 +241,14 @@ def run_map(outdir: Path | None = None, problems: Sequence[str] = tuple(PROBLEMS
             jobs: int = 2, extra: Sequence[str] = (), echo: bool = True, time_limit: float = TIME_LIMIT_S) -> dict:
     """The whole map (`dolfinx-pfem study stability`): every case checked first, then the runs, the table and
     the figures. The reference runs are added to the grid when its schemes leave them out."""
-    if jobs < 1:
-        raise ConfigError(f"--jobs {jobs}: give the number of runs at once, 1 or more")
     runs = runs_of(problems, schemes, time_steps, meshes)
     for run in list(runs):
         reference = reference_run(run, time_steps)
         if reference not in runs:
             runs.append(reference)
     validate_all(runs, extra)
-    outdir = Path(outdir) if outdir is not None else Path("results") / "study-stability"
-    taken = [run.label for run in runs if (outdir / run.label).exists()]
-    if taken:
-        raise ConfigError(f"--out {str(outdir)!r}: holds the run {taken[0]} already (map into a new directory)")
-    outdir.mkdir(parents=True, exist_ok=True)
-    if echo:
-        print(f"study stability: {len(runs)} runs, {jobs} at once, into {outdir}/", flush=True)
+    outdir = sweep_directory(Path(outdir) if outdir is not None else Path("results") / "study-stability",
+                             [run.label for run in runs], "study stability", jobs, echo)
     ended = execute([Job(run.label, PROBLEMS[run.problem].base, tuple(case_overrides(run, extra))) for run in runs],
                     outdir, jobs, echo, time_limit)
     rows = table(runs, ended, outdir)
