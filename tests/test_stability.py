@@ -93,19 +93,18 @@ def _run(run: stability.Run, out: Path, ranks: int = 1):
     return subprocess.run(command, capture_output=True, text=True, timeout=300, env=env)
 
 
-#: (problem, fixed Δt s, the scheme that holds, the scheme that fails there, the failure, the table it keeps), on
-#: each problem's coarsest mesh; measured on all three meshes of the map.
+#: (problem, fixed Δt s, the scheme that holds, the scheme that fails there, the failure), on each problem's
+#: coarsest mesh; measured on all three meshes of the map.
 BOUNDARIES = [
-    ("column", 1e-3, "implex", "newmark-0", "inverted element", "summary.json"),
-    ("silo", 3e-3, "implex", "newmark-0", "inverted element", "timeseries.csv"),
-    ("mill", 9.5e-4, "implex", "newmark-0", "inverted element", "timeseries.csv"),
+    ("column", 1e-3, "implex", "newmark-0", "inverted element"),
+    ("silo", 3e-3, "implex", "newmark-0", "inverted element"),
+    ("mill", 9.5e-4, "implex", "newmark-0", "inverted element"),
 ]
 
 
 @pytest.mark.parametrize("ranks", [1, 2])
-@pytest.mark.parametrize("problem, dt, holding, failing, reason, kept", BOUNDARIES)
-def test_undamped_newmark_fails_cleanly_where_implex_holds(tmp_path, ranks, problem, dt, holding, failing, reason,
-                                                           kept):
+@pytest.mark.parametrize("problem, dt, holding, failing, reason", BOUNDARIES)
+def test_undamped_newmark_fails_cleanly_where_implex_holds(tmp_path, ranks, problem, dt, holding, failing, reason):
     holds = _run(stability.Run(problem, holding, 0, dt), tmp_path / "holds", ranks)
     assert holds.returncode == 0, holds.stderr[-2000:]
     summary = json.loads((tmp_path / "holds" / "summary.json").read_text())
@@ -113,9 +112,14 @@ def test_undamped_newmark_fails_cleanly_where_implex_holds(tmp_path, ranks, prob
     fails = _run(stability.Run(problem, failing, 0, dt), tmp_path / "fails", ranks)
     assert fails.returncode == 1, fails.stderr[-2000:]
     assert "Traceback" not in fails.stderr
-    errors = {line for line in fails.stderr.splitlines() if line.startswith("error: ")}   # each rank says it
-    assert len(errors) == 1 and stability.failure_reason(errors.pop()) == reason
-    assert (tmp_path / "fails" / kept).is_file()          # what the run wrote before it failed is kept
+    # Each rank says it, and under mpirun two ranks' lines can share one line of the captured stream.
+    errors = {part.strip().splitlines()[0] for part in fails.stderr.split("error: ")[1:]}
+    assert len(errors) == 1
+    error = errors.pop()
+    assert stability.failure_reason(error) == reason
+    assert (tmp_path / "fails" / "timeseries.csv").is_file()      # what the run wrote before it failed is kept
+    kept = json.loads((tmp_path / "fails" / "summary.json").read_text())    # and its summary so far
+    assert kept["stopped_because"] == f"failed: {error}" and kept["time_s"] > 0.0
 
 
 def test_a_run_past_its_time_limit_is_killed_and_reported(tmp_path):

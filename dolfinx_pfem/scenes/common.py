@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from typing import Callable
 
 from mpi4py import MPI
@@ -51,3 +52,14 @@ def deepest_penetration(step: MixedStep, tools, t: float) -> float:
     owned = step.msh.geometry.index_map().size_local
     distance = tools.distance(step.msh.geometry.x[:owned, :2], t)
     return step.comm.allreduce(float(max(0.0, -distance.min(initial=0.0))), op=MPI.MAX)
+
+
+def summarise_failure(comm, write_summary: Callable[[], object]) -> None:
+    """After a numerical failure (a collective SimulationError), write the run's summary so far with
+    `write_summary` (collective). A second error while summarising is reported in one line on rank 0 and
+    dropped: the first failure's diagnosis is the one the caller raises (tests/test_stability.py)."""
+    try:
+        write_summary()
+    except Exception as exc:  # noqa: BLE001 - the failure being reported matters more than its summary
+        if comm.rank == 0:
+            print(f"note: the failed run's summary could not be written: {exc!r}", file=sys.stderr)

@@ -43,13 +43,13 @@ from mpi4py import MPI
 
 from dolfinx_pfem.analytic import critical_speed
 from dolfinx_pfem.config import Case
-from dolfinx_pfem.errors import ConfigError
+from dolfinx_pfem.errors import ConfigError, SimulationError
 from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.particle_state import gather_state
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
 from dolfinx_pfem.scenes.mill import figures, report
-from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
+from dolfinx_pfem.scenes.common import deepest_penetration, step_builder, summarise_failure
 from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
 from dolfinx_pfem.rods import RodSystem
 from dolfinx_pfem.tools import Disk, ToolSet, mill_tools
@@ -159,7 +159,13 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     scene = TumblingCharge(case, domain, tools, system, level, loop)
     # The snapshots of the figures: at rest, at the end of the ramp and at the end.
     events = ([Event("ramp end", mill.ramp_time)] if mill.ramp_time > 0 else []) + [Event("end", plan["end_s"])]
-    return finish(case, outdir, loop, domain, scene, plan, loop.run(domain, scene, tuple(events)))
+    try:
+        stopped_because = loop.run(domain, scene, tuple(events))
+    except SimulationError as exc:
+        summarise_failure(comm, lambda: finish(case, outdir, loop, domain, scene, plan, f"failed: {exc}",
+                                               completed=False))
+        raise
+    return finish(case, outdir, loop, domain, scene, plan, stopped_because)
 
 
 class TumblingCharge(Scene):
@@ -245,9 +251,10 @@ class TumblingCharge(Scene):
 
 
 def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: TumblingCharge, plan: dict,
-           stopped_because: str | None) -> dict:
+           stopped_because: str | None, completed: bool = True) -> dict:
     """The summary (the steady revolution's analysis, `report`) and the figures; writes summary.json. A run
-    that ended before its end time (a stop signal) says why in `stopped_because`."""
+    that ended before its end time (a stop signal, a failure) says why in `stopped_because`; one that failed
+    (`completed` false) has no figures and keeps its checkpoint."""
     comm, mill, step, system = domain.comm, case.mill, domain.step, scene.system
     volume = step.volume()
     initial_volume = domain.ledger.initial
@@ -275,12 +282,13 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     drawn = []
-    if case.output.figures and scene.history and comm.rank == 0:
+    if completed and case.output.figures and scene.history and comm.rank == 0:
         drawn = figures.draw(outdir, case, scene.history, scene.snapshots, summary)
     summary["figures"] = comm.bcast(drawn, root=0)
     write_summary(comm, outdir / "summary.json", summary)
     step.destroy()
-    loop.finish()
+    if completed:
+        loop.finish()
     return summary
 
 

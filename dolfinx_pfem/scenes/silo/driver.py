@@ -42,12 +42,13 @@ from mpi4py import MPI
 
 from dolfinx_pfem.analytic import beverloo_band, janssen_wall_pressure
 from dolfinx_pfem.config import Case
+from dolfinx_pfem.errors import SimulationError
 from dolfinx_pfem.io import write_summary
 from dolfinx_pfem.meshing import initial
 from dolfinx_pfem.meshing.remesh import Box, SizeField
 from dolfinx_pfem.pfem import PfemDomain, RemeshSettings
 from dolfinx_pfem.scenes.silo import figures, report
-from dolfinx_pfem.scenes.common import deepest_penetration, step_builder
+from dolfinx_pfem.scenes.common import deepest_penetration, step_builder, summarise_failure
 from dolfinx_pfem.scenes.silo.filling import Filling
 from dolfinx_pfem.scenes.silo.design import design_figure, design_pressures
 from dolfinx_pfem.scenes.loop import Event, Scene, TimeLoop, time_control
@@ -98,7 +99,11 @@ def run(case: Case, outdir: Path, checkpoint: dict | None = None) -> dict:
     scene = Discharge(case, domain, tools, loop)
     events = (*(Event(name, time) for name, time in filling.layer_placements()),
               Event("gate opens", filling.opening_time, output=True))
-    stopped_because = loop.run(domain, scene, events=events)
+    try:
+        stopped_because = loop.run(domain, scene, events=events)
+    except SimulationError as exc:
+        summarise_failure(comm, lambda: finish(case, outdir, loop, domain, scene, f"failed: {exc}", completed=False))
+        raise
     return finish(case, outdir, loop, domain, scene, stopped_because or f"[time] end = {case.time.end} s reached")
 
 
@@ -197,8 +202,9 @@ class Discharge(Scene):
 
 
 def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: Discharge,
-           stopped_because: str) -> dict:
-    """The summary and the figures of the run; writes summary.json and removes the checkpoint."""
+           stopped_because: str, completed: bool = True) -> dict:
+    """The summary and the figures of the run; writes summary.json and removes the checkpoint. A run that
+    failed (`completed` false) writes its summary so far, without figures, and keeps its checkpoint."""
     comm, silo, step = domain.comm, case.silo, domain.step
     history, profiles, confinement = scene.history, scene.profiles, scene.confinement
     summary = {"scene": "silo", "model": case.model, "time_s": loop.t, "steps": loop.steps,
@@ -216,7 +222,7 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     summary["ranks"] = comm.size
     summary["timings"] = {"step": domain.step_timings(), "remesh": domain.remesh_timings()}
     drawn = []
-    if case.output.figures and confinement is not None:
+    if completed and case.output.figures and confinement is not None:
         opening = Filling.of(case).opening_time + 1e-9
         drawn = figures.confinement(outdir, case, step, [row for row in history if row["time_s"] <= opening],
                                     [p for p in profiles if p[0] <= opening], confinement)
@@ -228,7 +234,8 @@ def finish(case: Case, outdir: Path, loop: TimeLoop, domain: PfemDomain, scene: 
     summary["figures"] = drawn
     write_summary(comm, outdir / "summary.json", summary)
     step.destroy()
-    loop.finish()
+    if completed:
+        loop.finish()
     return summary
 
 
