@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -21,8 +22,9 @@ from pathlib import Path
 WALL_CLOCK_KEYS = frozenset({"wall_time_s", "wall_time_per_simulated_s", "timings"})
 
 
-def summary_differences(before, after, path: str = "") -> list[str]:
-    """Where two summaries (parsed JSON) differ, as 'key.path: before != after' lines, wall-clock keys left out."""
+def summary_differences(before, after, path: str = "", rtol: float = 0.0) -> list[str]:
+    """Where two summaries (parsed JSON) differ, as 'key.path: before != after' lines, wall-clock keys left out.
+    With `rtol` > 0, numbers (not booleans) count as equal within that relative tolerance (absolute 1e-12)."""
     if isinstance(before, dict) and isinstance(after, dict):
         out = []
         for key in [k for k in before if k not in WALL_CLOCK_KEYS] + \
@@ -31,11 +33,14 @@ def summary_differences(before, after, path: str = "") -> list[str]:
             if key not in after or key not in before:
                 out.append(f"{where}: only in {'before' if key in before else 'after'}")
             else:
-                out += summary_differences(before[key], after[key], where)
+                out += summary_differences(before[key], after[key], where, rtol)
         return out
     if isinstance(before, list) and isinstance(after, list) and len(before) == len(after):
         return [line for k, (b, a) in enumerate(zip(before, after))
-                for line in summary_differences(b, a, f"{path}[{k}]")]
+                for line in summary_differences(b, a, f"{path}[{k}]", rtol)]
+    numbers = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (before, after))
+    if rtol > 0.0 and numbers:
+        return [] if math.isclose(before, after, rel_tol=rtol, abs_tol=1e-12) else [f"{path}: {before!r} != {after!r}"]
     return [] if before == after and type(before) is type(after) else [f"{path}: {before!r} != {after!r}"]
 
 

@@ -18,7 +18,6 @@ the tables are not compared), and the stored runs should be regenerated there.
 
 import ctypes
 import json
-import math
 import os
 import shutil
 from pathlib import Path
@@ -66,8 +65,9 @@ def test_golden_run_is_unchanged(name, tmp_path, same_results):
     if here == stored_on:
         differences = same_results.differences(stored, out)
     else:
-        differences = numbers_apart(json.loads((stored / "summary.json").read_text()),
-                                    json.loads((out / "summary.json").read_text()), same_results.WALL_CLOCK_KEYS)
+        differences = same_results.summary_differences(json.loads((stored / "summary.json").read_text()),
+                                                       json.loads((out / "summary.json").read_text()),
+                                                       rtol=OTHER_PLATFORM_RTOL)
     assert not differences, (f"{name}: {len(differences)} differences, first: {differences[:5]}"
                              + ("" if here == stored_on else f" (platform {here}, stored on {stored_on})"))
 
@@ -89,19 +89,3 @@ def platform() -> dict:
             break
     return {"cpu": model, "blas_core": core, "numpy": np.__version__}
 
-
-def numbers_apart(stored, now, skipped, path: str = "") -> list[str]:
-    """Summary entries that differ by more than OTHER_PLATFORM_RTOL (numbers) or at all (anything else)."""
-    if isinstance(stored, dict) and isinstance(now, dict):
-        keys = [k for k in {**stored, **now} if k not in skipped]
-        return [line for k in keys for line in
-                (numbers_apart(stored[k], now[k], skipped, f"{path}.{k}") if k in stored and k in now
-                 else [f"{path}.{k}: only in one"])]
-    if isinstance(stored, list) and isinstance(now, list) and len(stored) == len(now):
-        return [line for k, (a, b) in enumerate(zip(stored, now)) for line in numbers_apart(a, b, skipped,
-                                                                                            f"{path}[{k}]")]
-    numbers = (int, float)
-    if isinstance(stored, numbers) and isinstance(now, numbers) and not isinstance(stored, bool):
-        return [] if math.isclose(stored, now, rel_tol=OTHER_PLATFORM_RTOL, abs_tol=1e-12) else \
-            [f"{path}: {stored!r} != {now!r}"]
-    return [] if stored == now else [f"{path}: {stored!r} != {now!r}"]
