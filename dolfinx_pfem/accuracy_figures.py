@@ -29,20 +29,23 @@ def draw_charts(outdir: Path, name: str, headlines, rows: list[dict], refs: dict
         if reference.get("value") is None or not usable:
             continue
         floor = max(reference.get("uncertainty_rel") or 0.0, 1e-4)
+        error = {r["run"]: abs(r[f"{headline.name}_error"]) for r in usable}
+        # On a log axis an error of 0 has no place: errors below 0.3 of the grey band are drawn at its foot.
+        shown = {run: max(e, 0.3 * floor) for run, e in error.items()}
         fig, ax = plt.subplots(figsize=(6.0, 4.2))
         for knob, colour in KNOB_COLOURS.items():
             chosen = [r for r in usable if r["knob"] == knob]
-            ax.scatter([r["cpu_s"] for r in chosen], [max(abs(r[f"{headline.name}_error"]), 0.3 * floor)
-                                                      for r in chosen], color=colour, label=knob, zorder=3)
+            ax.scatter([r["cpu_s"] for r in chosen], [shown[r["run"]] for r in chosen], color=colour, label=knob,
+                       zorder=3)
             for r in chosen:
-                ax.annotate(r["run"], (r["cpu_s"], max(abs(r[f"{headline.name}_error"]), 0.3 * floor)),
-                            fontsize=6, xytext=(3, 2), textcoords="offset points")
-        front = pareto_front([(r["cpu_s"], abs(r[f"{headline.name}_error"])) for r in usable])
+                ax.annotate(r["run"], (r["cpu_s"], shown[r["run"]]), fontsize=6, xytext=(3, 2),
+                            textcoords="offset points")
+        front = pareto_front([(r["cpu_s"], error[r["run"]]) for r in usable])
         ax.step([c for c, _ in front], [max(e, 0.3 * floor) for _, e in front], where="post", color="k", lw=0.8,
                 label="Pareto front")
         for r in (r for r in usable if r.get("built_in")):
-            ax.scatter([r["cpu_s"]], [max(abs(r[f"{headline.name}_error"]), 0.3 * floor)], marker="*", s=220,
-                       facecolor="none", edgecolor="k", label=f"built-in case {r['built_in']}", zorder=4)
+            ax.scatter([r["cpu_s"]], [shown[r["run"]]], marker="*", s=220, facecolor="none", edgecolor="k",
+                       label=f"built-in case {r['built_in']}", zorder=4)
         ax.axhspan(1e-12, floor, color="0.9", label="below the reference's uncertainty")
         ax.set_xscale("log")
         ax.set_yscale("log")
